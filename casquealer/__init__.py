@@ -1,0 +1,12 @@
+"""casquealer: self-excited periodic solutions of friction-induced vibration models with joints."""
+
+from .errors import CasquealerError, ConvergenceError, ParameterError
+from .system import FirstOrderSystem, System
+from .joints import ElastoSlipJoint, Joint, PolynomialJoint
+from .mechanical import JointAttachment, MechanicalModel
+from .brake import BrakeModel
+from .vanderpol import VanDerPol
+from .linear import HopfPoint, Sweep, eigen, eigenvalues, hopf_points, joint_strain_ev, sweep
+from .hopf_curve import HopfCurve, hopf_curve, hopf_curves
+
+__version__ = "0.1.0"

@@ -1,0 +1,177 @@
+"""Command-line interface: ``casquealer <command> [options]`` (``casquealer --help``).
+
+Bad input ends with a one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .errors import CasquealerError, ParameterError
+
+DEFAULT_OUT = Path("out")
+
+MODELS = ("polynomial", "elasto-slip", "elasto-slip-memoryless", "vanderpol")
+
+
+def make_model(name: str, settings: list[str] | None):
+    """Model by CLI name with ``NAME=VALUE`` overrides."""
+    from .brake import BrakeModel
+    from .vanderpol import VanDerPol
+
+    if name == "vanderpol":
+        model = VanDerPol()
+    else:
+        model = BrakeModel.paper(name)
+    overrides = {}
+    for item in settings or []:
+        if "=" not in item:
+            raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
+        key, val = item.split("=", 1)
+        try:
+            overrides[key.strip()] = float(val)
+        except ValueError:
+            raise ParameterError(f"--set {key}: {val!r} is not a number") from None
+    return model.with_params(**overrides)
+
+
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="polynomial", choices=MODELS,
+                   help="built-in model (default: the paper's brake model with polynomial joint)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
+                   help="override a parameter (repeatable), e.g. --set kx=20")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<command>)")
+
+
+def cmd_stability(args) -> int:
+    from .workflows import stability_analysis
+
+    model = make_model(args.model, args.set)
+    out = args.out or DEFAULT_OUT / "stability"
+    res = stability_analysis(model, args.param, (args.start, args.stop), out, n=args.points, name=args.name)
+    print(res.report())
+    for f in res.files:
+        print(f"wrote {f}")
+    return 0
+
+
+def cmd_hopf_curve(args) -> int:
+    from .workflows import hopf_curve_family
+
+    model = make_model(args.model, args.set)
+    p1, p2 = args.params
+    bounds = {p1: tuple(args.range1), p2: tuple(args.range2)}
+    for name, (lo, hi) in bounds.items():
+        if not lo < hi:
+            raise ParameterError(f"range of {name!r} has no points: ({lo:g}, {hi:g})")
+    out = args.out or DEFAULT_OUT / "hopf-curve"
+    values = args.values if args.values else [model.param(args.family)]
+    curves, files = hopf_curve_family(model, (p1, p2), bounds, args.family, values, out, name=args.name)
+    if not curves:
+        print(f"no Hopf curve crosses {p1} in {bounds[p1]} or {p2} in {bounds[p2]} for {args.family} = {values}")
+    for c in curves:
+        print(f"{args.family} = {c.fixed[args.family]:g}: {len(c.p1)} points, {p1} in [{c.p1.min():.4f}, "
+              f"{c.p1.max():.4f}], {p2} in [{c.p2.min():.4f}, {c.p2.max():.4f}], closed = {c.closed} ({c.stop_reason})")
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def _run_studies(studies, out: Path, quick: bool) -> int:
+    failed = 0
+    t_all = time.perf_counter()
+    for st in studies:
+        print(f"[{st.name}] {st.title} ...", flush=True)
+        res = st.execute(out / st.name, quick)
+        status = "FAILED: " + res.error if res.error else "ok"
+        print(f"[{st.name}] {status} ({res.elapsed:.1f} s)", flush=True)
+        if res.error:
+            failed += 1
+            continue
+        for c in res.comparisons:
+            flag = "ok " if c.ok else "OFF"
+            print(f"    {flag} {c.quantity}: paper {c.paper:g}, computed {c.computed:.6g} "
+                  f"(diff {c.difference:+.3g}, tol {c.tolerance:g})")
+    print(f"{len(studies) - failed}/{len(studies)} studies succeeded in {time.perf_counter() - t_all:.1f} s; "
+          f"results in {out}")
+    return 1 if failed else 0
+
+
+def cmd_run(args) -> int:
+    from .study import load_study
+
+    study = load_study(args.problem)
+    out = args.out or DEFAULT_OUT / "run"
+    return _run_studies([study], out, args.quick)
+
+
+def cmd_reproduce(args) -> int:
+    from .study import paper_studies
+
+    studies = paper_studies()
+    if args.only:
+        wanted = {s.strip() for s in args.only.split(",") if s.strip()}
+        unknown = wanted - {s.name for s in studies}
+        if unknown:
+            raise CasquealerError(f"unknown study {', '.join(sorted(unknown))}; known: "
+                                  f"{', '.join(s.name for s in studies)}")
+        studies = [s for s in studies if s.name in wanted]
+    out = args.out or DEFAULT_OUT / "reproduce"
+    return _run_studies(studies, out, args.quick)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="casquealer", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("stability", help="eigenvalues and Hopf points along a parameter sweep (Fig. 2 style)")
+    _add_model_args(p)
+    p.add_argument("--param", default="mu", help="parameter to sweep (default mu)")
+    p.add_argument("--range", dest="range_", nargs=2, type=float, metavar=("START", "STOP"), default=(0.0, 1.2))
+    p.add_argument("--points", type=int, default=401, help="sweep points (default 401)")
+    p.add_argument("--name", default="stability", help="file name stem")
+    p.set_defaults(func=cmd_stability)
+
+    p = sub.add_parser("hopf-curve", help="Hopf curves in a two-parameter plane (Fig. 3 style)")
+    _add_model_args(p)
+    p.add_argument("--params", nargs=2, default=("kx", "kln"), metavar=("P1", "P2"))
+    p.add_argument("--range1", nargs=2, type=float, default=(0.0, 60.0), metavar=("LO", "HI"))
+    p.add_argument("--range2", nargs=2, type=float, default=(0.0, 60.0), metavar=("LO", "HI"))
+    p.add_argument("--family", default="mu", help="third parameter, one curve family per value (default mu)")
+    p.add_argument("--values", nargs="*", type=float, default=[0.5, 0.65, 0.8, 1.0])
+    p.add_argument("--name", default="hopf_curves", help="file name stem")
+    p.set_defaults(func=cmd_hopf_curve)
+
+    p = sub.add_parser("run", help="run one problem file (problems/<name>.py)")
+    p.add_argument("problem", help="path or name of a problem in problems/")
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--quick", action="store_true", help="coarser settings, for a fast look")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("reproduce", help="run every paper study in problems/ and compare with the paper")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default out/reproduce)")
+    p.add_argument("--quick", action="store_true", help="coarser settings, for a fast look")
+    p.add_argument("--only", default="", help="comma-separated study names, e.g. fig02,fig03")
+    p.set_defaults(func=cmd_reproduce)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "range_", None) is not None:
+        args.start, args.stop = args.range_
+    try:
+        return args.func(args)
+    except CasquealerError as exc:
+        print(f"casquealer: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # pragma: no cover
+        print("casquealer: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

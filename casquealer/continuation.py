@@ -1,0 +1,493 @@
+"""Solver-agnostic continuation of one-dimensional solution curves F(x) = 0, F: R^n -> R^(n-1).
+
+The unknown vector x holds the state of the discretisation (HB coefficients, a collocation
+mesh, a Hopf eigenvector, ...) and the continuation parameter(s). The engine knows nothing
+of what x means: it needs the residual and its Jacobian (exact, from CasADi), the index of
+the parameter in x, and optionally per-component weights for the arclength norm.
+
+Pseudo-arclength (Keller): from a point x_k with unit tangent t_k, predict
+x_p = x_k + ds t_k and correct with Newton's method on
+
+    F(x) = 0,      t_k . W (x - x_p) = 0,
+
+then take the new tangent as the null vector of dF/dx oriented along t_k. The step length
+adapts to the Newton iteration count and to the angle between successive tangents. A fold
+(turning point in the parameter) is a sign change of the parameter component of the tangent;
+it is located by a secant iteration on that component along the curve.
+
+Natural-parameter continuation (paper Fig. C.11) is available with ``method="natural"``:
+the parameter is stepped and fixed, the rest solved by Newton from the previous point
+(tangent predictor); it stops with ``stop_reason="fold"`` when the curve turns back.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import ConvergenceError
+
+__all__ = ["CasadiResidual", "ContinuationOptions", "SpecialPoint", "ContinuationResult", "continue_curve", "newton"]
+
+
+class CasadiResidual:
+    """Residual r(x, data) and its exact Jacobian from one CasADi expression.
+
+    Parameters
+    ----------
+    x : SX or MX
+        Unknowns, a column of length n.
+    residual : SX or MX
+        Residual expression, a column of length n - 1 (on a curve) or n (a single solve).
+    data : SX or MX, optional
+        Fixed data the residual depends on (reference orbit of a phase condition, ...).
+    sparse : bool
+        Return the Jacobian as a scipy CSC matrix (large systems) instead of a dense array.
+    """
+
+    def __init__(self, x, residual, data=None, sparse: bool | None = None):
+        ins = [x] if data is None else [x, data]
+        self.n = x.numel()
+        self.m = residual.numel()
+        self.has_data = data is not None
+        J = ca.jacobian(residual, x)
+        self.fun = ca.Function("F", ins, [residual, J])
+        self.res_fun = ca.Function("r", ins, [residual])
+        self.sparse = (self.n > 200) if sparse is None else sparse
+        self._pattern = J.sparsity()
+
+    def _args(self, x, data):
+        return (x,) if not self.has_data else (x, data)
+
+    def residual(self, x: np.ndarray, data=None) -> np.ndarray:
+        return np.asarray(self.res_fun(*self._args(x, data))).ravel()
+
+    def evaluate(self, x: np.ndarray, data=None):
+        """(r, J) at x; J dense ndarray or scipy CSC."""
+        r, J = self.fun(*self._args(x, data))
+        r = np.asarray(r).ravel()
+        if self.sparse:
+            J = J.tocsc() if hasattr(J, "tocsc") else _dm_to_csc(J)
+        else:
+            J = np.asarray(ca.densify(J)) if isinstance(J, ca.DM) else np.asarray(J)
+        return r, J
+
+
+def _dm_to_csc(J: ca.DM) -> sp.csc_matrix:
+    sparsity = J.sparsity()
+    colind = np.asarray(sparsity.colind())
+    row = np.asarray(sparsity.row())
+    return sp.csc_matrix((np.asarray(J.nonzeros()), row, colind), shape=J.shape)
+
+
+def _solve(J, b):
+    if sp.issparse(J):
+        lu = spla.splu(sp.csc_matrix(J))
+        return lu.solve(b)
+    return np.linalg.solve(J, b)
+
+
+def _append_row(J, row):
+    if sp.issparse(J):
+        return sp.vstack([J, sp.csr_matrix(row[None, :])], format="csc")
+    return np.vstack([J, row[None, :]])
+
+
+def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, tol: float = 1e-10,
+           max_iter: int = 20, step_tol: float = 1e-12) -> tuple[np.ndarray, dict]:
+    """Newton's method on a square system; ``fun(x) -> (r, J)``. Returns (x, stats).
+
+    Converged when |r|_inf <= tol or the update is below ``step_tol`` relative to |x|
+    (with a residual that is no worse than 1e3 tol). Raises nothing: ``stats["converged"]``
+    tells.
+    """
+    x = np.array(x0, float)
+    r, J = fun(x)
+    norms = [float(np.linalg.norm(r, np.inf))]
+    converged = norms[-1] <= tol
+    it = 0
+    while not converged and it < max_iter and np.isfinite(norms[-1]):
+        try:
+            dx = _solve(J, -r)
+        except (np.linalg.LinAlgError, RuntimeError):
+            break
+        x = x + dx
+        it += 1
+        r, J = fun(x)
+        norms.append(float(np.linalg.norm(r, np.inf)))
+        small_step = np.linalg.norm(dx, np.inf) <= step_tol * (1.0 + np.linalg.norm(x, np.inf))
+        converged = norms[-1] <= tol or (small_step and norms[-1] <= 1e3 * tol)
+        if it >= 3 and norms[-1] > 1e2 * norms[0]:
+            break  # diverging
+    return x, {"iterations": it, "residual": norms[-1], "converged": bool(converged), "residual_history": norms}
+
+
+@dataclass
+class ContinuationOptions:
+    """Step control and stop criteria of :func:`continue_curve`.
+
+    Attributes
+    ----------
+    ds, ds_min, ds_max : float
+        Initial, smallest and largest (weighted) arclength step.
+    max_steps : int
+        Largest number of accepted points (including the start point).
+    bounds : (float, float) or None
+        Stop when the parameter leaves this interval (the last point is placed on the bound).
+    newton_tol, newton_max_iter : float, int
+        Corrector tolerance (|F|_inf) and iteration limit.
+    max_angle : float
+        Largest angle (radians) between successive tangents before the step is refused.
+    detect_folds : bool
+        Detect and locate turning points in the parameter.
+    close_tol : float
+        A point that comes within this (weighted) distance of the start, after the curve has
+        gone at least 10 * close_tol away, closes the curve (an isola or a closed Hopf curve).
+    method : {"arclength", "natural"}
+        Pseudo-arclength (default) or natural-parameter continuation (paper Fig. C.11).
+    progress : bool or None
+        Show a progress line on stderr (default: when stderr is a terminal).
+    """
+
+    ds: float = 0.05
+    ds_min: float = 1e-6
+    ds_max: float = 0.5
+    max_steps: int = 500
+    bounds: tuple[float, float] | None = None
+    newton_tol: float = 1e-10
+    newton_max_iter: int = 12
+    max_angle: float = 0.3
+    detect_folds: bool = True
+    close_tol: float = 1e-3
+    method: str = "arclength"
+    progress: bool | None = None
+    label: str = "continuation"
+
+
+@dataclass
+class SpecialPoint:
+    """A located special point on a curve: ``kind`` ("fold", "bound", ...), the parameter value,
+    the index of the stored point just before it, and the located unknowns ``x``."""
+
+    kind: str
+    value: float
+    index: int
+    x: np.ndarray = field(repr=False)
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class ContinuationResult:
+    """Points of a continued curve with the solver statistics of each point.
+
+    Attributes
+    ----------
+    x : ndarray (n_points, n)
+        Unknowns at each accepted point.
+    tangents : ndarray (n_points, n)
+    stats : list of dict
+        Per point: Newton iterations, residual norm, step length, wall time.
+    special : list of SpecialPoint
+        Located folds, bound crossings.
+    stop_reason : str
+        Why the run ended: "bounds", "max_steps", "closed", "step_size", "fold" (natural
+        continuation), "monitor: ..." (a user stop criterion).
+    closed : bool
+        The curve returned to its start point.
+    """
+
+    x: np.ndarray
+    tangents: np.ndarray
+    stats: list
+    special: list
+    stop_reason: str
+    closed: bool
+    param_index: int
+    data: list = field(default_factory=list, repr=False)
+
+    @property
+    def param(self) -> np.ndarray:
+        return self.x[:, self.param_index]
+
+    @property
+    def folds(self) -> list:
+        return [s for s in self.special if s.kind == "fold"]
+
+
+class _Progress:
+    def __init__(self, label: str, total: int, enabled: bool | None):
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.label, self.total, self.t0, self.last = label, total, time.perf_counter(), 0.0
+
+    def update(self, k: int, value: float, ds: float, force: bool = False):
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self.last < 0.2:
+            return
+        self.last = now
+        frac = min(1.0, k / max(1, self.total))
+        bar = "#" * int(20 * frac) + "." * (20 - int(20 * frac))
+        sys.stderr.write(f"\r{self.label} [{bar}] {k:4d} pts  param={value:.6g}  ds={ds:.2e}  {now - self.t0:6.1f}s")
+        sys.stderr.flush()
+
+    def close(self, reason: str):
+        if self.enabled:
+            sys.stderr.write(f"  ({reason})\n")
+            sys.stderr.flush()
+
+
+def _null_tangent(J, t_prev, w):
+    """Unit tangent: solve [J; t_prev^T W] t = [0; 1], normalise in the weighted norm."""
+    A = _append_row(J, t_prev * w)
+    rhs = np.zeros(A.shape[0])
+    rhs[-1] = 1.0
+    t = _solve(A, rhs)
+    return t / math.sqrt(np.dot(t * w, t))
+
+
+def initial_tangent(J, param_index: int, direction: float, w) -> np.ndarray:
+    """Tangent at a start point: the null vector of J with parameter component of sign ``direction``.
+
+    Uses the unit vector of the parameter as the bordering row; if that is singular (the start
+    is a fold), a least-squares null vector from the SVD (dense) is used instead.
+    """
+    n = J.shape[1]
+    e = np.zeros(n)
+    e[param_index] = 1.0
+    try:
+        t = _null_tangent(J, e / np.maximum(w, 1e-300), w)
+        if not np.all(np.isfinite(t)):
+            raise np.linalg.LinAlgError
+    except (np.linalg.LinAlgError, RuntimeError):
+        Jd = J.toarray() if sp.issparse(J) else J
+        t = np.linalg.svd(Jd)[2][-1]
+        t = t / math.sqrt(np.dot(t * w, t))
+    if t[param_index] * direction < 0 or (t[param_index] == 0 and direction < 0):
+        t = -t
+    return t
+
+
+def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *, direction: float = 1.0,
+                   tangent: np.ndarray | None = None, options: ContinuationOptions | None = None,
+                   weights: np.ndarray | None = None, data: Any = None,
+                   update_data: Callable[[np.ndarray], Any] | None = None,
+                   monitor: Callable[[np.ndarray, int], str | None] | None = None) -> ContinuationResult:
+    """Continue the curve F(x) = 0 from ``x0`` (an approximate solution, corrected first).
+
+    Parameters
+    ----------
+    problem : CasadiResidual
+        Residual with n - 1 equations in n unknowns.
+    x0 : ndarray
+        Start point; it is corrected with the parameter fixed before continuation starts.
+    param_index : int
+        Position of the continuation parameter in x.
+    direction : float
+        Initial direction of the parameter (+1 increasing, -1 decreasing), used when no
+        ``tangent`` is given.
+    tangent : ndarray, optional
+        Initial tangent (e.g. the direction of the branch at a Hopf point).
+    weights : ndarray, optional
+        Per-component weights W of the arclength norm (default ones).
+    data, update_data : optional
+        Fixed data passed to the residual, and a function giving new data from each accepted
+        point (moving phase conditions, eigenvector normalisations).
+    monitor : callable, optional
+        ``monitor(x, k) -> reason or None``; a string stops the run with that reason.
+    """
+    opt = options or ContinuationOptions()
+    n = problem.n
+    w = np.ones(n) if weights is None else np.asarray(weights, float)
+    progress = _Progress(opt.label, opt.max_steps, opt.progress)
+    t_start = time.perf_counter()
+
+    # correct the start point with the parameter fixed
+    e_p = np.zeros(n)
+    e_p[param_index] = 1.0
+    p_fixed = float(x0[param_index])
+
+    def fixed_param_system(x):
+        r, J = problem.evaluate(x, data)
+        return np.append(r, x[param_index] - p_fixed), _append_row(J, e_p)
+
+    x, st = newton(fixed_param_system, x0, tol=opt.newton_tol, max_iter=4 * opt.newton_max_iter)
+    if not st["converged"]:
+        raise ConvergenceError(
+            f"{opt.label}: the start point did not converge (|F| = {st['residual']:.2e} after {st['iterations']} Newton steps)")
+    r, J = problem.evaluate(x, data)
+    if tangent is None:
+        t = initial_tangent(J, param_index, direction, w)
+    else:
+        t = _null_tangent(J, np.asarray(tangent, float), w)
+        if np.dot(t, tangent) < 0:
+            t = -t
+    if update_data is not None:
+        data = update_data(x)
+
+    X, T, stats, datas = [x], [t], [dict(st, ds=0.0, time=time.perf_counter() - t_start)], [data]
+    special: list[SpecialPoint] = []
+    ds = opt.ds
+    stop_reason, closed = "max_steps", False
+    max_dist = 0.0
+    natural = opt.method == "natural"
+    if opt.method not in ("arclength", "natural"):
+        raise ValueError(f"unknown continuation method {opt.method!r}")
+
+    while len(X) < opt.max_steps:
+        x_k, t_k = X[-1], T[-1]
+        t0 = time.perf_counter()
+        if natural:
+            step = ds * np.sign(t_k[param_index]) if t_k[param_index] != 0 else ds
+            dp = step
+            x_pred = x_k + t_k * (dp / t_k[param_index])
+            p_target = x_pred[param_index]
+
+            def corrector(xx, p_target=p_target):
+                r, J = problem.evaluate(xx, data)
+                return np.append(r, xx[param_index] - p_target), _append_row(J, e_p)
+        else:
+            x_pred = x_k + ds * t_k
+
+            def corrector(xx, x_pred=x_pred, t_k=t_k):
+                r, J = problem.evaluate(xx, data)
+                return np.append(r, np.dot(t_k * w, xx - x_pred)), _append_row(J, t_k * w)
+
+        x_new, st = newton(corrector, x_pred, tol=opt.newton_tol, max_iter=opt.newton_max_iter)
+        ok = st["converged"]
+        if ok:
+            _, J = problem.evaluate(x_new, data)
+            try:
+                t_new = _null_tangent(J, t_k, w)
+            except (np.linalg.LinAlgError, RuntimeError):
+                ok = False
+        if ok and not natural:
+            angle = math.acos(max(-1.0, min(1.0, float(np.dot(t_new * w, t_k)))))
+            if angle > opt.max_angle and ds > opt.ds_min * 1.01:
+                ok = False
+        if ok and natural and t_new[param_index] * t_k[param_index] < 0:
+            stop_reason = "fold"
+            special.append(SpecialPoint("fold", float(x_k[param_index]), len(X) - 1, x_k.copy(),
+                                        {"note": "natural continuation met a turning point"}))
+            break
+        if not ok:
+            ds *= 0.5
+            if ds < opt.ds_min:
+                stop_reason = "step_size"
+                break
+            continue
+
+        # fold: tangent's parameter component changes sign
+        if opt.detect_folds and not natural and t_new[param_index] * t_k[param_index] < 0:
+            sp_ = _locate_fold(problem, data, x_k, t_k, x_new, t_new, param_index, w, opt)
+            if sp_ is not None:
+                sp_.index = len(X) - 1
+                special.append(sp_)
+
+        # bounds
+        if opt.bounds is not None:
+            lo, hi = opt.bounds
+            p_new = x_new[param_index]
+            if p_new < lo or p_new > hi:
+                edge = lo if p_new < lo else hi
+                xb = _solve_at_param(problem, data, x_k, x_new, param_index, edge, opt)
+                if xb is not None:
+                    _, Jb = problem.evaluate(xb, data)
+                    X.append(xb)
+                    T.append(_null_tangent(Jb, t_k, w))
+                    stats.append(dict(st, ds=ds, time=time.perf_counter() - t0))
+                    datas.append(data)
+                    special.append(SpecialPoint("bound", float(edge), len(X) - 1, xb))
+                stop_reason = "bounds"
+                break
+
+        X.append(x_new)
+        T.append(t_new)
+        stats.append(dict(st, ds=ds, time=time.perf_counter() - t0))
+        if update_data is not None:
+            data = update_data(x_new)
+        datas.append(data)
+        progress.update(len(X), float(x_new[param_index]), ds)
+
+        # closed curve
+        dist = math.sqrt(np.dot((x_new - X[0]) * w, x_new - X[0]))
+        max_dist = max(max_dist, dist)
+        if len(X) > 3 and max_dist > 10 * opt.close_tol and dist < max(opt.close_tol, 0.5 * ds):
+            closed, stop_reason = True, "closed"
+            break
+        if monitor is not None:
+            reason = monitor(x_new, len(X) - 1)
+            if reason:
+                stop_reason = f"monitor: {reason}"
+                break
+
+        # step adaptation
+        if st["iterations"] <= 2:
+            ds = min(opt.ds_max, ds * 1.5)
+        elif st["iterations"] >= 5:
+            ds = max(opt.ds_min, ds * 0.7)
+
+    progress.close(stop_reason)
+    return ContinuationResult(np.array(X), np.array(T), stats, special, stop_reason, closed, param_index, datas)
+
+
+def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):
+    x_pred = x_base + s * t_base
+
+    def corrector(xx):
+        r, J = problem.evaluate(xx, data)
+        return np.append(r, np.dot(t_base * w, xx - x_pred)), _append_row(J, t_base * w)
+
+    x, st = newton(corrector, x_pred, tol=opt.newton_tol, max_iter=opt.newton_max_iter)
+    if not st["converged"]:
+        return None, None
+    _, J = problem.evaluate(x, data)
+    return x, _null_tangent(J, t_base, w)
+
+
+def _locate_fold(problem, data, x0, t0, x1, t1, ip, w, opt, max_iter: int = 30):
+    """Secant iteration on s -> t_p(s) along the arc from x0 (in direction t0) to the zero of t_p."""
+    s1 = float(np.dot(t0 * w, x1 - x0))
+    sa, fa = 0.0, t0[ip]
+    sb, fb = s1, t1[ip]
+    x_best, f_best = (x0, fa) if abs(fa) < abs(fb) else (x1, fb)
+    for _ in range(max_iter):
+        s = sb - fb * (sb - sa) / (fb - fa) if fb != fa else 0.5 * (sa + sb)
+        if not (min(sa, sb) < s < max(sa, sb)):
+            s = 0.5 * (sa + sb)
+        x, t = _correct_on_arc(problem, data, x0, t0, s, w, opt)
+        if x is None:
+            break
+        f = t[ip]
+        if abs(f) < abs(f_best):
+            x_best, f_best = x, f
+        if abs(f) < 1e-10 or abs(sb - sa) < 1e-13:
+            break
+        if np.sign(f) == np.sign(fa):
+            sa, fa = s, f
+        else:
+            sb, fb = s, f
+    return SpecialPoint("fold", float(x_best[ip]), -1, x_best, {"tangent_param_component": float(f_best)})
+
+
+def _solve_at_param(problem, data, x0, x1, ip, value, opt):
+    """Solve F(x) = 0 with x[ip] = value, starting from linear interpolation between x0 and x1."""
+    lam = (value - x0[ip]) / (x1[ip] - x0[ip])
+    guess = x0 + lam * (x1 - x0)
+    e = np.zeros(len(x0))
+    e[ip] = 1.0
+
+    def fixed(xx):
+        r, J = problem.evaluate(xx, data)
+        return np.append(r, xx[ip] - value), _append_row(J, e)
+
+    x, st = newton(fixed, guess, tol=opt.newton_tol, max_iter=opt.newton_max_iter)
+    return x if st["converged"] else None
