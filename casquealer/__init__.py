@@ -8,5 +8,8 @@ from .brake import BrakeModel
 from .vanderpol import VanDerPol
 from .linear import HopfPoint, Sweep, eigen, eigenvalues, hopf_points, joint_strain_ev, sweep
 from .hopf_curve import HopfCurve, hopf_curve, hopf_curves
+from .branch import Branch, BranchPoint
+from .periodic import continue_hb
+from .hb import HarmonicBalance
 
 __version__ = "0.1.0"

@@ -63,6 +63,28 @@ class CasadiResidual:
         self.res_fun = ca.Function("r", ins, [residual])
         self.sparse = (self.n > 200) if sparse is None else sparse
         self._pattern = J.sparsity()
+        self._symbols = (x, residual, data)
+        self._ipopt = None
+
+    def ipopt_correct(self, x_guess: np.ndarray, data, c: np.ndarray, beta: float, tol: float):
+        """Solve [F(x, data); c . x - beta] = 0 with IPOPT (feasibility problem, zero objective)."""
+        if self._ipopt is None:
+            x, res, dat = self._symbols
+            cs = ca.SX.sym("c", self.n) if isinstance(x, ca.SX) else ca.MX.sym("c", self.n)
+            bs = ca.SX.sym("beta") if isinstance(x, ca.SX) else ca.MX.sym("beta")
+            pars = ca.vertcat(cs, bs) if dat is None else ca.vertcat(dat, cs, bs)
+            g = ca.vertcat(res, ca.dot(cs, x) - bs)
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+                    "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 100}
+            self._ipopt = ca.nlpsol("corrector", "ipopt", {"x": x, "p": pars, "f": 0, "g": g}, opts)
+        pv = np.concatenate([c, [beta]]) if data is None else np.concatenate([np.ravel(data), c, [beta]])
+        sol = self._ipopt(x0=x_guess, p=pv, lbg=0, ubg=0)
+        st = self._ipopt.stats()
+        xs = np.asarray(sol["x"]).ravel()
+        r = np.append(self.residual(xs, data), np.dot(c, xs) - beta)
+        res_norm = float(np.linalg.norm(r, np.inf))
+        return xs, {"iterations": int(st.get("iter_count", -1)), "residual": res_norm,
+                    "converged": bool(st.get("success", False)) and res_norm <= 10 * tol, "solver": "ipopt"}
 
     def _args(self, x, data):
         return (x,) if not self.has_data else (x, data)
@@ -153,6 +175,9 @@ class ContinuationOptions:
         gone at least 10 * close_tol away, closes the curve (an isola or a closed Hopf curve).
     method : {"arclength", "natural"}
         Pseudo-arclength (default) or natural-parameter continuation (paper Fig. C.11).
+    solver : {"newton", "ipopt"}
+        Corrector: Newton's method on the exact Jacobian (default, chosen by measurement:
+        see ``benchmarks/``) or IPOPT on the same equations as a feasibility problem.
     progress : bool or None
         Show a progress line on stderr (default: when stderr is a terminal).
     """
@@ -168,6 +193,7 @@ class ContinuationOptions:
     detect_folds: bool = True
     close_tol: float = 1e-3
     method: str = "arclength"
+    solver: str = "newton"
     progress: bool | None = None
     label: str = "continuation"
 
@@ -276,11 +302,26 @@ def initial_tangent(J, param_index: int, direction: float, w) -> np.ndarray:
     return t
 
 
+def _correct(problem: CasadiResidual, data, x_guess: np.ndarray, c: np.ndarray, beta: float,
+             opt: ContinuationOptions, max_iter: int | None = None):
+    """Solve the bordered system [F(x); c . x - beta] = 0 from ``x_guess`` with the chosen solver."""
+    if opt.solver == "ipopt":
+        return problem.ipopt_correct(x_guess, data, c, beta, opt.newton_tol)
+
+    def system(xx):
+        r, J = problem.evaluate(xx, data)
+        return np.append(r, np.dot(c, xx) - beta), _append_row(J, c)
+
+    return newton(system, x_guess, tol=opt.newton_tol, max_iter=max_iter or opt.newton_max_iter)
+
+
 def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *, direction: float = 1.0,
                    tangent: np.ndarray | None = None, options: ContinuationOptions | None = None,
                    weights: np.ndarray | None = None, data: Any = None,
                    update_data: Callable[[np.ndarray], Any] | None = None,
-                   monitor: Callable[[np.ndarray, int], str | None] | None = None) -> ContinuationResult:
+                   monitor: Callable[[np.ndarray, int], str | None] | None = None,
+                   start_index: int | None = None,
+                   start_check: Callable[[np.ndarray], str | None] | None = None) -> ContinuationResult:
     """Continue the curve F(x) = 0 from ``x0`` (an approximate solution, corrected first).
 
     Parameters
@@ -288,12 +329,12 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     problem : CasadiResidual
         Residual with n - 1 equations in n unknowns.
     x0 : ndarray
-        Start point; it is corrected with the parameter fixed before continuation starts.
+        Start point; it is corrected with component ``start_index`` fixed before continuation.
     param_index : int
         Position of the continuation parameter in x.
     direction : float
-        Initial direction of the parameter (+1 increasing, -1 decreasing), used when no
-        ``tangent`` is given.
+        Initial direction (+1 or -1) of component ``start_index`` (default: the parameter),
+        used when no ``tangent`` is given.
     tangent : ndarray, optional
         Initial tangent (e.g. the direction of the branch at a Hopf point).
     weights : ndarray, optional
@@ -303,29 +344,40 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         point (moving phase conditions, eigenvector normalisations).
     monitor : callable, optional
         ``monitor(x, k) -> reason or None``; a string stops the run with that reason.
+    start_index : int, optional
+        Component held fixed while the start point is corrected and whose sign orients the
+        first tangent (default ``param_index``; an amplitude when starting at a Hopf point).
+    start_check : callable, optional
+        ``start_check(x) -> reason or None`` on the corrected start; a reason raises
+        :class:`~casquealer.errors.ConvergenceError` (e.g. the start collapsed to a trivial solution).
     """
     opt = options or ContinuationOptions()
+    if opt.method not in ("arclength", "natural"):
+        raise ValueError(f"unknown continuation method {opt.method!r}")
+    if opt.solver not in ("newton", "ipopt"):
+        raise ValueError(f"unknown corrector {opt.solver!r}")
     n = problem.n
     w = np.ones(n) if weights is None else np.asarray(weights, float)
     progress = _Progress(opt.label, opt.max_steps, opt.progress)
     t_start = time.perf_counter()
+    i0 = param_index if start_index is None else start_index
 
-    # correct the start point with the parameter fixed
     e_p = np.zeros(n)
     e_p[param_index] = 1.0
-    p_fixed = float(x0[param_index])
-
-    def fixed_param_system(x):
-        r, J = problem.evaluate(x, data)
-        return np.append(r, x[param_index] - p_fixed), _append_row(J, e_p)
-
-    x, st = newton(fixed_param_system, x0, tol=opt.newton_tol, max_iter=4 * opt.newton_max_iter)
+    e_0 = np.zeros(n)
+    e_0[i0] = 1.0
+    x, st = _correct(problem, data, np.asarray(x0, float), e_0, float(x0[i0]), opt, 4 * opt.newton_max_iter)
     if not st["converged"]:
         raise ConvergenceError(
-            f"{opt.label}: the start point did not converge (|F| = {st['residual']:.2e} after {st['iterations']} Newton steps)")
+            f"{opt.label}: the start point did not converge (|F| = {st['residual']:.2e} after {st['iterations']} "
+            f"iterations)")
+    if start_check is not None:
+        reason = start_check(x)
+        if reason:
+            raise ConvergenceError(f"{opt.label}: {reason}")
     r, J = problem.evaluate(x, data)
     if tangent is None:
-        t = initial_tangent(J, param_index, direction, w)
+        t = initial_tangent(J, i0, direction, w)
     else:
         t = _null_tangent(J, np.asarray(tangent, float), w)
         if np.dot(t, tangent) < 0:
@@ -339,29 +391,20 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     stop_reason, closed = "max_steps", False
     max_dist = 0.0
     natural = opt.method == "natural"
-    if opt.method not in ("arclength", "natural"):
-        raise ValueError(f"unknown continuation method {opt.method!r}")
 
     while len(X) < opt.max_steps:
         x_k, t_k = X[-1], T[-1]
         t0 = time.perf_counter()
         if natural:
-            step = ds * np.sign(t_k[param_index]) if t_k[param_index] != 0 else ds
-            dp = step
-            x_pred = x_k + t_k * (dp / t_k[param_index])
-            p_target = x_pred[param_index]
-
-            def corrector(xx, p_target=p_target):
-                r, J = problem.evaluate(xx, data)
-                return np.append(r, xx[param_index] - p_target), _append_row(J, e_p)
+            if abs(t_k[param_index]) < 1e-12:
+                stop_reason = "fold"
+                break
+            x_pred = x_k + t_k * (ds * np.sign(t_k[param_index]) / t_k[param_index])
+            x_new, st = _correct(problem, data, x_pred, e_p, float(x_pred[param_index]), opt)
         else:
             x_pred = x_k + ds * t_k
-
-            def corrector(xx, x_pred=x_pred, t_k=t_k):
-                r, J = problem.evaluate(xx, data)
-                return np.append(r, np.dot(t_k * w, xx - x_pred)), _append_row(J, t_k * w)
-
-        x_new, st = newton(corrector, x_pred, tol=opt.newton_tol, max_iter=opt.newton_max_iter)
+            c = t_k * w
+            x_new, st = _correct(problem, data, x_pred, c, float(np.dot(c, x_pred)), opt)
         ok = st["converged"]
         if ok:
             _, J = problem.evaluate(x_new, data)
@@ -374,16 +417,28 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
             if angle > opt.max_angle and ds > opt.ds_min * 1.01:
                 ok = False
         if ok and natural and t_new[param_index] * t_k[param_index] < 0:
-            stop_reason = "fold"
-            special.append(SpecialPoint("fold", float(x_k[param_index]), len(X) - 1, x_k.copy(),
-                                        {"note": "natural continuation met a turning point"}))
-            break
+            ok = False  # Newton jumped across a fold onto the other side of the branch
         if not ok:
             ds *= 0.5
             if ds < opt.ds_min:
-                stop_reason = "step_size"
+                if natural:
+                    stop_reason = "fold"
+                    special.append(SpecialPoint("fold", float(x_k[param_index]), len(X) - 1, x_k.copy(),
+                                                {"note": "natural continuation cannot pass a turning point; "
+                                                         "use pseudo-arclength"}))
+                else:
+                    stop_reason = "step_size"
                 break
             continue
+
+        reason = monitor(x_new, len(X)) if monitor is not None else None
+        if reason:  # stop before fold detection: the step may have crossed what the monitor watches
+            X.append(x_new)
+            T.append(t_new)
+            stats.append(dict(st, ds=ds, time=time.perf_counter() - t0))
+            datas.append(data)
+            stop_reason = f"monitor: {reason}"
+            break
 
         # fold: tangent's parameter component changes sign
         if opt.detect_folds and not natural and t_new[param_index] * t_k[param_index] < 0:
@@ -398,12 +453,12 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
             p_new = x_new[param_index]
             if p_new < lo or p_new > hi:
                 edge = lo if p_new < lo else hi
-                xb = _solve_at_param(problem, data, x_k, x_new, param_index, edge, opt)
+                xb, stb = _solve_at_param(problem, data, x_k, x_new, param_index, edge, opt)
                 if xb is not None:
                     _, Jb = problem.evaluate(xb, data)
                     X.append(xb)
                     T.append(_null_tangent(Jb, t_k, w))
-                    stats.append(dict(st, ds=ds, time=time.perf_counter() - t0))
+                    stats.append(dict(stb, ds=ds, time=time.perf_counter() - t0))
                     datas.append(data)
                     special.append(SpecialPoint("bound", float(edge), len(X) - 1, xb))
                 stop_reason = "bounds"
@@ -423,12 +478,6 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         if len(X) > 3 and max_dist > 10 * opt.close_tol and dist < max(opt.close_tol, 0.5 * ds):
             closed, stop_reason = True, "closed"
             break
-        if monitor is not None:
-            reason = monitor(x_new, len(X) - 1)
-            if reason:
-                stop_reason = f"monitor: {reason}"
-                break
-
         # step adaptation
         if st["iterations"] <= 2:
             ds = min(opt.ds_max, ds * 1.5)
@@ -440,13 +489,8 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
 
 
 def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):
-    x_pred = x_base + s * t_base
-
-    def corrector(xx):
-        r, J = problem.evaluate(xx, data)
-        return np.append(r, np.dot(t_base * w, xx - x_pred)), _append_row(J, t_base * w)
-
-    x, st = newton(corrector, x_pred, tol=opt.newton_tol, max_iter=opt.newton_max_iter)
+    c = t_base * w
+    x, st = _correct(problem, data, x_base + s * t_base, c, float(np.dot(c, x_base)) + s, opt)
     if not st["converged"]:
         return None, None
     _, J = problem.evaluate(x, data)
@@ -481,13 +525,7 @@ def _locate_fold(problem, data, x0, t0, x1, t1, ip, w, opt, max_iter: int = 30):
 def _solve_at_param(problem, data, x0, x1, ip, value, opt):
     """Solve F(x) = 0 with x[ip] = value, starting from linear interpolation between x0 and x1."""
     lam = (value - x0[ip]) / (x1[ip] - x0[ip])
-    guess = x0 + lam * (x1 - x0)
     e = np.zeros(len(x0))
     e[ip] = 1.0
-
-    def fixed(xx):
-        r, J = problem.evaluate(xx, data)
-        return np.append(r, xx[ip] - value), _append_row(J, e)
-
-    x, st = newton(fixed, guess, tol=opt.newton_tol, max_iter=opt.newton_max_iter)
-    return x if st["converged"] else None
+    x, st = _correct(problem, data, x0 + lam * (x1 - x0), e, value, opt)
+    return (x, st) if st["converged"] else (None, st)

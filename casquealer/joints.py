@@ -43,6 +43,16 @@ class Joint:
         """Evolution law w' = g(u, u', w; p) of the internal states (memoryless: empty)."""
         return ca.SX(0, 1)
 
+    def periodic_force(self, U: ca.SX, Ud: ca.SX, p) -> ca.SX:
+        """Force samples over one period of a periodic motion sampled uniformly (U, U' columns).
+
+        Used by the AFT of harmonic balance. Memoryless joints evaluate the force law sample by
+        sample; joints with memory override this to march their internal state to the
+        periodic steady state.
+        """
+        none = ca.SX(0, 1)
+        return ca.vertcat(*[self.force(U[i], Ud[i], none, p) for i in range(U.shape[0])])
+
     def linear_stiffness(self, p) -> ca.SX:
         """Stiffness k_lin of the joint linearised about u = 0 (paper Sec. 2.2)."""
         raise NotImplementedError
@@ -115,6 +125,25 @@ class ElastoSlipJoint(Joint):
         F = p["kt"] * (u - w[0])
         slipping = ca.logic_and(ca.fabs(F) >= p["FR"], F * ud > 0)
         return ca.if_else(slipping, ud, 0.0)
+
+    def periodic_force(self, U, Ud, p):
+        """Hysteretic law: return mapping (elastic predictor kt (u - w), corrector: clip to +-FR,
+        slider w = u - F / kt) marched over two periods from w = 0; the second period's forces
+        are returned, by when the loop has settled (one period of loading suffices for the
+        Jenkins element). Memoryless law: sample by sample."""
+        if self.law == "memoryless":
+            return super().periodic_force(U, Ud, p)
+        kt, FR = p["kt"], p["FR"]
+        n = U.shape[0]
+        w = ca.SX(0.0)
+        out = []
+        for sweep_ in range(2):
+            for i in range(n):
+                F = ca.fmin(ca.fmax(kt * (U[i] - w), -FR), FR)
+                w = U[i] - F / kt
+                if sweep_ == 1:
+                    out.append(F)
+        return ca.vertcat(*out)
 
     def linear_stiffness(self, p):
         return p["kt"]

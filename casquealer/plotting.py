@@ -104,3 +104,101 @@ def plot_hopf_curves(curves: Sequence, family: str, path: str | Path = "fig03.pn
     ax2.legend(fontsize=8)
     ax2.set_title("Hopf curves (unstable equilibrium inside)")
     return save_figure(fig, path, pdf)
+
+
+SPECIAL_MARKERS = {"fold": ("s", "C1", "FP"), "hopf": ("o", "C3", "HP"), "branch_point": ("D", "C2", "BP"),
+                   "period_doubling": ("v", "C4", "PD"), "neimark_sacker": ("^", "C5", "NS")}
+
+
+def _segments(mask: np.ndarray):
+    """Index ranges [i, j] (inclusive, overlapping by one point) of constant ``mask``."""
+    out, start = [], 0
+    for i in range(1, len(mask) + 1):
+        if i == len(mask) or mask[i] != mask[start]:
+            out.append((start, min(i, len(mask) - 1), bool(mask[start])))
+            start = i
+    return out
+
+
+def draw_branch(ax, branch, dof: str = "x", kind: str = "first", color=None, label: str | None = None,
+                lw: float = 1.4, mark_special: bool = True):
+    """Draw one branch's amplitude vs parameter on ``ax``.
+
+    Stable parts solid, unstable dashed once Floquet stability is known (``branch.stable``);
+    otherwise one solid line. Folds, Hopf points and other special points are marked.
+    """
+    p, a = branch.param, branch.amplitude(dof, kind)
+    if branch.stable is None:
+        line, = ax.plot(p, a, "-", color=color, lw=lw, label=label)
+        color = line.get_color()
+    else:
+        first = True
+        for i, j, st in _segments(np.asarray(branch.stable, bool)):
+            line, = ax.plot(p[i:j + 1], a[i:j + 1], "-" if st else "--", color=color, lw=lw,
+                            label=label if first else None)
+            color, first = line.get_color(), False
+    if mark_special:
+        for s in branch.special:
+            if s.kind not in SPECIAL_MARKERS:
+                continue
+            m, c, _ = SPECIAL_MARKERS[s.kind]
+            idx = min(max(s.index, 0), len(p) - 1)
+            y = a[idx] if s.kind != "hopf" else 0.0
+            if s.kind == "fold":
+                y = _amp_at(branch, s, dof, kind)
+            ax.plot(s.value, y, m, mfc="none", color=c, ms=7)
+    return color
+
+
+def _amp_at(branch, s, dof, kind):
+    """Amplitude at a located special point (stored with it, else from the neighbours of its index)."""
+    stored = s.info.get("amplitudes", {}).get(kind, {}).get(dof)
+    if stored is not None:
+        return stored
+    i = min(max(s.index, 0), len(branch.param) - 2)
+    a = branch.amplitude(dof, kind)
+    return float(0.5 * (a[i] + a[i + 1]))
+
+
+def draw_equilibrium(ax, sweep_or_none, param_range):
+    """Zero-amplitude line: solid where the equilibrium is stable, dashed where unstable."""
+    if sweep_or_none is None:
+        return
+    v, unst = sweep_or_none.values, sweep_or_none.unstable
+    for i, j, u in _segments(unst):
+        ax.plot(v[i:j + 1], np.zeros(j - i + 1), "--" if u else "-", color="k", lw=1.2)
+
+
+def plot_bifurcation(branches, path, dof: str = "x", kind: str = "first", labels=None, equilibrium=None,
+                     xlim=None, ylim=None, logx: bool = False, title: str | None = None, pdf: bool = False,
+                     ylabel: str | None = None, ax=None):
+    """Bifurcation diagram: amplitude of ``dof`` vs the continuation parameter for several branches.
+
+    ``equilibrium`` is a :class:`~casquealer.linear.Sweep` for the zero-amplitude line."""
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    labels = labels or [None] * len(branches)
+    for br, lab in zip(branches, labels):
+        draw_branch(ax, br, dof, kind, label=lab)
+    draw_equilibrium(ax, equilibrium, None)
+    pname = branches[0].param_name if branches else ""
+    ax.set_xlabel(label(pname))
+    what = "first-harmonic amplitude" if kind == "first" else "half peak-to-peak"
+    ax.set_ylabel(ylabel or f"${dof}_{{amp}}$ [mm] ({what})")
+    if logx:
+        ax.set_xscale("log")
+    if xlim:
+        ax.set_xlim(*xlim)
+    if ylim:
+        ax.set_ylim(*ylim)
+    if any(labels):
+        ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
+    if any(b.stable is None for b in branches):
+        ax.text(0.01, 0.99, "stability not computed: one line style", transform=ax.transAxes, va="top", fontsize=7,
+                color="0.4")
+    if own:
+        return save_figure(fig, path, pdf)
+    return None

@@ -1,0 +1,415 @@
+"""Harmonic balance with alternating frequency-time (AFT) nonlinear forces, unknown frequency.
+
+Ansatz (paper eq. 4) for every DOF, over a chosen set of harmonics H (e.g. {1}, {1, 3, 5},
+0..H) and optionally a constant term:
+
+    q(t) = c_0 + sum_{h in H} a_h cos(h omega t) + b_h sin(h omega t).
+
+Balancing eq. (3) harmonic by harmonic gives, with F_{a,h}, F_{b,h}, F_0 the Fourier
+coefficients of f_nl (paper eqs. C.4-C.6 in real form):
+
+    (K - (h omega)^2 M) a_h + h omega C b_h + F_{a,h} = 0
+    (K - (h omega)^2 M) b_h - h omega C a_h + F_{b,h} = 0
+    K c_0 + F_0 - f_ext = 0.
+
+AFT: the coefficients are mapped to N_t samples per period by an inverse-DFT matrix, the joint
+force law is evaluated on the samples symbolically, and a forward-DFT matrix projects back, so
+the residual and its Jacobian are CasADi functions with exact derivatives. Joints with memory
+(the hysteretic elasto-slip element) march their internal state over the samples
+(:meth:`~casquealer.joints.Joint.periodic_force`).
+
+Closures. The time-shift invariance of an autonomous orbit is removed by a phase condition,
+b_{h1, k} = 0 for the lowest harmonic h1 and a phase DOF k. The trivial solution q = 0 solves
+the balance for every omega, so a branch is started away from it: at a Hopf point, the first
+point is solved with its amplitude fixed (a_{h1,k} = eps) and the parameter free, and the
+pseudo-arclength continuation then moves along the nontrivial branch, whose tangent is
+transversal to the trivial one. The paper's own closure (eqs. C.11-C.12, the largest real part
+of the eigenvalues of the quasi-linearised Jacobian set to zero) is available as
+:func:`solve_hb_paper_closure` for comparison.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from .errors import CasquealerError, ConvergenceError, ParameterError
+from .mechanical import MechanicalModel
+
+__all__ = ["HarmonicBalance", "default_n_time"]
+
+
+def default_n_time(harmonics: Sequence[int], smooth: bool = True) -> int:
+    """Samples per period: a power of two >= 8 * max harmonic (32 at least) for smooth joints,
+    four times that for non-smooth ones (their force spectrum decays slowly)."""
+    hmax = max(max(harmonics), 1)
+    n = max(32, 2 ** math.ceil(math.log2(8 * hmax)))
+    return n if smooth else 4 * n
+
+
+@dataclass(frozen=True)
+class _Layout:
+    n_dof: int
+    constant: bool
+    harmonics: tuple[int, ...]
+
+    @property
+    def n_coef(self) -> int:
+        return (1 if self.constant else 0) + 2 * len(self.harmonics)
+
+    @property
+    def n_x(self) -> int:
+        return self.n_dof * self.n_coef
+
+
+class HarmonicBalance:
+    """HB discretisation of a :class:`~casquealer.mechanical.MechanicalModel`.
+
+    Parameters
+    ----------
+    model : MechanicalModel
+    harmonics : sequence of int
+        Harmonics retained, e.g. ``[1]``, ``[1, 3, 5]`` or ``range(0, 6)`` (0 = constant term).
+    constant : bool, optional
+        Keep the constant term. Default: when 0 is in ``harmonics``, or f_ext != 0 at the
+        model's parameters, or a joint is not odd (here: every non-polynomial joint).
+    n_time : int, optional
+        AFT samples per period (default :func:`default_n_time`).
+    phase_dof : str or int
+        DOF whose sine coefficient of the lowest harmonic is set to zero (default: first DOF).
+
+    Unknown vector of the continuation problem: ``x = [coefficients, omega, param]`` with the
+    coefficients ordered as ``X[j, d]`` (coefficient j = c0, a_h1, b_h1, a_h2, ... of DOF d),
+    flattened row-major.
+    """
+
+    def __init__(self, model: MechanicalModel, harmonics: Sequence[int] = (1,), constant: bool | None = None,
+                 n_time: int | None = None, phase_dof: str | int = 0):
+        if not isinstance(model, MechanicalModel):
+            raise CasquealerError("harmonic balance needs a MechanicalModel (second-order form with joints)")
+        hs = sorted({int(h) for h in harmonics})
+        if not hs or hs[0] < 0:
+            raise ParameterError(f"harmonics must be non-negative integers, got {list(harmonics)}")
+        has0 = hs[0] == 0
+        hs = [h for h in hs if h > 0]
+        if not hs:
+            raise ParameterError("harmonic balance needs at least one harmonic > 0")
+        if constant is None:
+            fext = model.numeric_matrices()["f_ext"]
+            odd = all(type(j).__name__ == "PolynomialJoint" for j in model.joints)
+            constant = has0 or bool(np.any(fext != 0)) or not odd
+        self.model = model
+        self.harmonics = tuple(hs)
+        self.constant = bool(constant)
+        smooth = all(j.smooth for j in model.joints)
+        self.n_time = int(n_time or default_n_time(hs, smooth))
+        if self.n_time < 2 * max(hs) + 1:
+            raise ParameterError(f"n_time = {self.n_time} cannot resolve harmonic {max(hs)} (needs > {2 * max(hs)})")
+        self.phase_dof = model.dof_index(phase_dof) if isinstance(phase_dof, str) else int(phase_dof)
+        self.layout = _Layout(model.n_dof, self.constant, self.harmonics)
+        self._build_dft()
+
+    # -- coefficient bookkeeping ------------------------------------------------------------
+    @property
+    def n_coef_total(self) -> int:
+        return self.layout.n_x
+
+    def coef_index(self, kind: str, h: int, dof: int) -> int:
+        """Index in x of coefficient ``kind`` ('c', 'a' or 'b') of harmonic h of a DOF."""
+        if kind == "c":
+            if not self.constant:
+                raise KeyError("no constant term")
+            j = 0
+        else:
+            j = (1 if self.constant else 0) + 2 * self.harmonics.index(h) + (0 if kind == "a" else 1)
+        return j * self.layout.n_dof + dof
+
+    def coefficients(self, x: np.ndarray) -> np.ndarray:
+        """Coefficient matrix X (n_coef, n_dof) from an unknown vector."""
+        return np.asarray(x[: self.layout.n_x]).reshape(self.layout.n_coef, self.layout.n_dof)
+
+    def complex_amplitudes(self, x: np.ndarray, h: int = 1) -> np.ndarray:
+        """Complex amplitude q_h = a_h - i b_h of each DOF, so q(t) = Re(sum q_h e^{i h omega t})."""
+        if h not in self.harmonics:
+            return np.zeros(self.layout.n_dof, complex)
+        X = self.coefficients(x)
+        j = (1 if self.constant else 0) + 2 * self.harmonics.index(h)
+        return X[j] - 1j * X[j + 1]
+
+    def _build_dft(self) -> None:
+        N = self.n_time
+        th = 2 * np.pi * np.arange(N) / N
+        cols, dcols, rows = [], [], []
+        if self.constant:
+            cols.append(np.ones(N))
+            dcols.append(np.zeros(N))
+            rows.append(np.ones(N) / N)
+        for h in self.harmonics:
+            cols += [np.cos(h * th), np.sin(h * th)]
+            dcols += [-h * np.sin(h * th), h * np.cos(h * th)]
+            rows += [2 * np.cos(h * th) / N, 2 * np.sin(h * th) / N]
+        self.E = np.column_stack(cols)        # samples = E @ X
+        self.Ed = np.column_stack(dcols)      # d/dtheta samples = Ed @ X
+        self.P = np.vstack(rows)              # coefficients = P @ samples
+
+    def time_samples(self, x: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(theta, q) with q of shape (n, n_dof) on n uniform samples of one period."""
+        n = n or self.n_time
+        th = 2 * np.pi * np.arange(n) / n
+        cols = []
+        if self.constant:
+            cols.append(np.ones(n))
+        for h in self.harmonics:
+            cols += [np.cos(h * th), np.sin(h * th)]
+        return th, np.column_stack(cols) @ self.coefficients(x)
+
+    def velocity_samples(self, x: np.ndarray, omega: float, n: int | None = None) -> np.ndarray:
+        n = n or self.n_time
+        th = 2 * np.pi * np.arange(n) / n
+        cols = []
+        if self.constant:
+            cols.append(np.zeros(n))
+        for h in self.harmonics:
+            cols += [-h * np.sin(h * th), h * np.cos(h * th)]
+        return omega * np.column_stack(cols) @ self.coefficients(x)
+
+    # -- symbolic residual -----------------------------------------------------------------------
+    def balance(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:
+        """Harmonic-balance residual (n_coef * n_dof,) for coefficients X (n_coef x n_dof)."""
+        model = self.model
+        M, C, K, fext, A = model.matrices(p)
+        E, Ed, P = ca.DM(self.E), ca.DM(self.Ed), ca.DM(self.P)
+        Q = ca.mtimes(E, X)                    # (N, n_dof) displacement samples
+        Qd = omega * ca.mtimes(Ed, X)          # velocity samples
+        U = ca.mtimes(Q, A)                    # (N, n_joints) joint deflections
+        Ud = ca.mtimes(Qd, A)
+        psym = _ParamView(model.param_names, p)
+        Fs = ca.horzcat(*[att.joint.periodic_force(U[:, j], Ud[:, j], psym) for j, att in enumerate(model.attachments)])
+        Fnl = ca.mtimes(ca.mtimes(P, Fs), A.T)  # (n_coef, n_dof) coefficients of f_nl
+        rows = []
+        j = 0
+        if self.constant:
+            rows.append(ca.mtimes(X[0, :], K.T) + Fnl[0, :] - fext.T)
+            j = 1
+        for h in self.harmonics:
+            a, b = X[j, :].T, X[j + 1, :].T
+            hw = h * omega
+            D = K - hw**2 * M
+            rows.append((ca.mtimes(D, a) + hw * ca.mtimes(C, b)).T + Fnl[j, :])
+            rows.append((ca.mtimes(D, b) - hw * ca.mtimes(C, a)).T + Fnl[j + 1, :])
+            j += 2
+        return ca.reshape(ca.vertcat(*rows).T, -1, 1)
+
+    def residual_function(self, param: str) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """Symbols ``(x, data, residual)`` of the continuation problem in ``param``.
+
+        x = [coefficients, omega, param]; data = the full parameter vector (its entry for
+        ``param`` is ignored); residual = [balance; phase condition] (n_x + 1 equations).
+        """
+        key = ("hb_residual", self.harmonics, self.constant, self.n_time, self.phase_dof, param)
+        cache = self.model._shared
+        if key not in cache:
+            idx = self.model.param_index(param)
+            L = self.layout
+            x = ca.SX.sym("x", L.n_x + 2)
+            pd = ca.SX.sym("p", len(self.model.param_names))
+            p = ca.SX(pd)
+            p[idx] = x[L.n_x + 1]
+            X = ca.reshape(x[: L.n_x], L.n_dof, L.n_coef).T
+            res = ca.vertcat(self.balance(X, x[L.n_x], p), x[self.coef_index("b", self.harmonics[0], self.phase_dof)])
+            cache[key] = (x, pd, res)
+        return cache[key]
+
+    def balance_function(self) -> ca.Function:
+        """CasADi function (coefficients, omega, p) -> balance residual (no phase condition)."""
+        key = ("hb_balance", self.harmonics, self.constant, self.n_time)
+        cache = self.model._shared
+        if key not in cache:
+            L = self.layout
+            c = ca.SX.sym("c", L.n_x)
+            w = ca.SX.sym("w")
+            p = ca.SX.sym("p", len(self.model.param_names))
+            X = ca.reshape(c, L.n_dof, L.n_coef).T
+            r = self.balance(X, w, p)
+            cache[key] = ca.Function("hb_balance", [c, w, p], [r, ca.jacobian(r, ca.vertcat(c, w))])
+        return cache[key]
+
+    # -- starting points ------------------------------------------------------------------------
+    def from_mode(self, phi_q: np.ndarray, omega: float, amplitude: float) -> np.ndarray:
+        """Coefficients of q(t) = amplitude * Re(phi e^{i omega t}) (paper eq. C.13) with the phase
+        rotated so the phase condition holds; ``phi`` normalised to unit norm."""
+        phi = np.asarray(phi_q, complex)
+        phi = phi / np.linalg.norm(phi)
+        k = self.phase_dof
+        if abs(phi[k]) < 1e-12:
+            raise CasquealerError(f"phase DOF {self.model.dof_names[k]!r} does not move in this mode; pick another")
+        phi = phi * (abs(phi[k]) / phi[k])
+        c = np.zeros(self.layout.n_x)
+        h1 = self.harmonics[0]
+        for d in range(self.layout.n_dof):
+            c[self.coef_index("a", h1, d)] = amplitude * phi[d].real
+            c[self.coef_index("b", h1, d)] = -amplitude * phi[d].imag
+        return c
+
+    def from_samples(self, q: np.ndarray) -> np.ndarray:
+        """Coefficients from uniform samples q (n, n_dof) of one period, phase-shifted so that the
+        phase condition holds (the sample start is moved to where b_{h1,k} = 0, a_{h1,k} > 0)."""
+        q = np.asarray(q, float)
+        n = q.shape[0]
+        Q = np.fft.rfft(q, axis=0) / n
+        h1 = self.harmonics[0]
+        if h1 >= Q.shape[0]:
+            raise CasquealerError("too few samples for the requested harmonics")
+        k = self.phase_dof
+        shift = np.angle(Q[h1, k]) / h1  # q_h e^{i h theta}: rotate so that the h1 coefficient is real
+        c = np.zeros(self.layout.n_x)
+        for d in range(self.layout.n_dof):
+            if self.constant:
+                c[self.coef_index("c", 0, d)] = Q[0, d].real
+            for h in self.harmonics:
+                if h >= Q.shape[0]:
+                    continue
+                z = 2 * Q[h, d] * np.exp(-1j * h * shift)  # complex amplitude a - i b
+                c[self.coef_index("a", h, d)] = z.real
+                c[self.coef_index("b", h, d)] = -z.imag
+        return c
+
+    # -- measures on a solution -------------------------------------------------------------------
+    def amplitudes(self, x: np.ndarray, n: int = 1024) -> dict[str, np.ndarray]:
+        """First-harmonic amplitude |q_1| and half peak-to-peak of the reconstructed signal, per DOF."""
+        first = np.abs(self.complex_amplitudes(x, 1))
+        _, q = self.time_samples(x, n)
+        return {"first": first, "peak": 0.5 * (q.max(axis=0) - q.min(axis=0))}
+
+    def joint_strain(self, x: np.ndarray, joint: int = 0) -> float:
+        """Nonlinear joint strain u_HB = |a . q_1| / ||q_1|| of paper eq. (6) (first harmonic)."""
+        q1 = self.complex_amplitudes(x, self.harmonics[0])
+        nrm = np.linalg.norm(q1)
+        if nrm == 0:
+            return float("nan")
+        a = self.model.numeric_matrices()["a"][:, joint]
+        return float(abs(a @ q1) / nrm)
+
+    def describe(self) -> dict:
+        return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
+                "phase_dof": self.model.dof_names[self.phase_dof]}
+
+
+class _ParamView:
+    """Parameter symbols by name over an arbitrary SX parameter vector."""
+
+    def __init__(self, names, vec):
+        self._i = {n: k for k, n in enumerate(names)}
+        self._v = vec
+
+    def __getitem__(self, name):
+        return self._v[self._i[name]]
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return self[name]
+
+
+def solve_hb_paper_closure(hb: HarmonicBalance, x0: np.ndarray, omega0: float, max_nfev: int = 200,
+                           eigenvalue: str = "max") -> dict:
+    """Solve HB at fixed parameters with the paper's closure (eqs. C.6, C.11, C.12).
+
+    Residual: the balance f_1 (eq. C.6), the phase condition, and
+    f_2 = max Re eig(A + J_nl) (eq. C.12), where A is the state-space matrix of the system
+    linearised about the equilibrium (the joints by their k_lin, d_lin) and J_nl the
+    least-squares (minimum-norm) fit of the remaining nonlinear state-space force over the orbit
+    samples (eq. C.11: minimise ||f_nl(Y_s(t)) - J_nl Y_s(t)|| over t).
+
+    Interpretation: the paper puts only K + N and D + G in A. An orbit with one harmonic spans a
+    plane of the state space, so the fit leaves J_nl = 0 in the other directions; with the
+    joint's linear stiffness inside f_nl those directions would lose it, and f_2 does not vanish
+    on exact HB solutions (measured: f_2 = +0.14 on an HB {1} orbit at kx = 20, Table B.1).
+    With the joint's linearisation in A, (A + J_nl) has the eigenvalue i omega on every HB {1}
+    solution, which is what the closure needs.
+
+    ``eigenvalue="max"`` is eq. (C.12) as printed: the largest real part of all eigenvalues. It
+    assumes that all other eigenvalues of A + J_nl are stable on the orbit, which fails away from
+    the Hopf point (measured on exact HB {1} solutions of the Table B.1 kx branch: f_2 = +0.036,
+    +0.061, +0.015 at kx = 15, 20, 30), so there the literal closure returns a compromise that
+    does not satisfy the balance. ``eigenvalue="orbit"`` uses the eigenvalue closest to
+    i omega instead, which vanishes on every HB {1} solution and still rejects the trivial one.
+
+    Solved as a least-squares problem (the paper minimises f_1 and f_2 together) by
+    Levenberg-Marquardt; the Jacobian of f_1 is exact (CasADi), that of f_2 a finite difference
+    (as in the paper: an eigenvalue of a fitted matrix has no closed-form derivative here).
+
+    Returns a dict with ``coefficients``, ``omega``, ``f1_norm``, ``f2``, ``nfev`` and ``success``
+    (the least-squares solver converged with |f_1| and |f_2| below 1e-8).
+    """
+    from scipy.optimize import least_squares
+
+    if eigenvalue not in ("max", "orbit"):
+        raise ParameterError(f"eigenvalue must be 'max' or 'orbit', got {eigenvalue!r}")
+    model = hb.model
+    pv = model.param_vector()
+    bal = hb.balance_function()
+    n = model.n_dof
+    M = model.numeric_matrices()["M"]
+    Minv = np.linalg.inv(M)
+    Alin = model.jacobian_at_equilibrium()
+    K_lin, C_lin = -M @ Alin[n:, :n], -M @ Alin[n:, n:]
+    mats = model.numeric_matrices()
+    dK, dC = K_lin - mats["K"], C_lin - mats["C"]   # the joints' linear part
+    iphase = hb.coef_index("b", hb.harmonics[0], hb.phase_dof)
+    force = _force_samples_function(hb)
+
+    def f2(z):
+        c, w = z[:-1], z[-1]
+        _, q = hb.time_samples(c)
+        qd = hb.velocity_samples(c, w)
+        F = np.asarray(force(q.T, qd.T, pv)).T - q @ dK.T - qd @ dC.T   # nonlinear remainder
+        Y = np.hstack([q, qd])
+        G = np.hstack([np.zeros_like(F), -F @ Minv.T])
+        Jnl = np.linalg.lstsq(Y, G, rcond=None)[0].T
+        lam = np.linalg.eigvals(Alin + Jnl)
+        if eigenvalue == "orbit":
+            return lam[np.argmin(np.abs(lam - 1j * w))].real
+        return np.max(lam.real)
+
+    def fun(z):
+        r = np.asarray(bal(z[:-1], z[-1], pv)[0]).ravel()
+        return np.concatenate([r, [z[iphase], f2(z)]])
+
+    def jac(z):
+        J1 = np.asarray(bal(z[:-1], z[-1], pv)[1])
+        e = np.zeros((1, len(z)))
+        e[0, iphase] = 1.0
+        g = np.zeros((1, len(z)))
+        f0 = f2(z)
+        for i in range(len(z)):
+            h = 1e-7 * max(1.0, abs(z[i]))
+            zp = z.copy()
+            zp[i] += h
+            g[0, i] = (f2(zp) - f0) / h
+        return np.vstack([J1, e, g])
+
+    z0 = np.append(x0, omega0)
+    sol = least_squares(fun, z0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev)
+    r = fun(sol.x)
+    f1n = float(np.linalg.norm(r[:-2], np.inf))
+    return {"coefficients": sol.x[:-1], "omega": float(sol.x[-1]), "f1_norm": f1n, "f2": float(r[-1]),
+            "nfev": int(sol.nfev), "success": bool(sol.success) and f1n < 1e-8 and abs(r[-1]) < 1e-8}
+
+
+def _force_samples_function(hb: HarmonicBalance) -> ca.Function:
+    """CasADi function (q samples (n_dof, N), qd samples, p) -> f_nl samples (n_dof, N)."""
+    model = hb.model
+    N = hb.n_time
+    q = ca.SX.sym("q", model.n_dof, N)
+    qd = ca.SX.sym("qd", model.n_dof, N)
+    p = ca.SX.sym("p", len(model.param_names))
+    A = model.matrices(p)[4]
+    U, Ud = ca.mtimes(A.T, q).T, ca.mtimes(A.T, qd).T
+    psym = _ParamView(model.param_names, p)
+    Fs = ca.horzcat(*[att.joint.periodic_force(U[:, j], Ud[:, j], psym) for j, att in enumerate(model.attachments)])
+    return ca.Function("fnl_samples", [q, qd, p], [ca.mtimes(A, Fs.T)])

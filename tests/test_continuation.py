@@ -1,0 +1,54 @@
+"""The solver-agnostic continuation engine on curves with known geometry."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casquealer.continuation import CasadiResidual, ContinuationOptions, continue_curve
+from casquealer.errors import ConvergenceError
+
+
+def circle(radius=2.0, centre=1.0):
+    x = ca.SX.sym("x", 2)  # (y, p): the circle (p - c)^2 + y^2 = r^2, folds at p = c -+ r
+    return CasadiResidual(x, (x[1] - centre) ** 2 + x[0] ** 2 - radius**2)
+
+
+def test_closed_curve_and_folds_located():
+    prob = circle()
+    res = continue_curve(prob, np.array([2.0, 1.0]), 1, options=ContinuationOptions(ds=0.1, ds_max=0.3))
+    assert res.closed and res.stop_reason == "closed"
+    folds = sorted(f.value for f in res.folds)
+    assert len(folds) == 2
+    assert folds[0] == pytest.approx(-1.0, abs=1e-9) and folds[1] == pytest.approx(3.0, abs=1e-9)
+    r = np.hypot(res.x[:, 0], res.x[:, 1] - 1.0)
+    np.testing.assert_allclose(r, 2.0, atol=1e-10)
+
+
+def test_bounds_stop_on_the_edge():
+    res = continue_curve(circle(), np.array([2.0, 1.0]), 1, options=ContinuationOptions(ds=0.1, bounds=(0.0, 2.5)))
+    assert res.stop_reason == "bounds"
+    assert res.param[-1] == pytest.approx(2.5, abs=1e-12) or res.param[-1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_natural_continuation_stops_at_fold():
+    opt = ContinuationOptions(ds=0.05, method="natural")
+    res = continue_curve(circle(), np.array([2.0, 1.0]), 1, options=opt)
+    assert res.stop_reason == "fold"
+    assert 2.9 < res.param.max() <= 3.0
+
+
+def test_ipopt_corrector_matches_newton():
+    base = dict(ds=0.2, ds_max=0.2, max_steps=8)
+    rn = continue_curve(circle(), np.array([2.0, 1.0]), 1, options=ContinuationOptions(**base))
+    ri = continue_curve(circle(), np.array([2.0, 1.0]), 1, options=ContinuationOptions(**base, solver="ipopt"))
+    np.testing.assert_allclose(ri.x, rn.x, atol=1e-8)
+
+
+def test_monitor_stops_and_start_failure_is_reported():
+    res = continue_curve(circle(), np.array([2.0, 1.0]), 1,
+                         monitor=lambda x, k: "far enough" if x[1] > 2 else None)
+    assert res.stop_reason == "monitor: far enough"
+    x = ca.SX.sym("x", 2)
+    no_solution = CasadiResidual(x, x[0] ** 2 + x[1] ** 2 + 1.0)
+    with pytest.raises(ConvergenceError, match="start point did not converge"):
+        continue_curve(no_solution, np.array([0.5, 0.5]), 1)
