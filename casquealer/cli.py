@@ -80,6 +80,43 @@ def cmd_hopf_curve(args) -> int:
     return 0
 
 
+def cmd_branch(args) -> int:
+    from .linear import hopf_points
+    from .plotting import plot_bifurcation
+    from .linear import sweep
+    from .periodic import continue_hb
+
+    model = make_model(args.model, args.set)
+    lo, hi = args.range_
+    if not lo < hi:
+        raise ParameterError(f"range of {args.param!r} has no points: ({lo:g}, {hi:g})")
+    hps = hopf_points(model, args.param, (lo, hi))
+    if not hps:
+        print(f"no Hopf point for {args.param} in [{lo:g}, {hi:g}]: no branch starts from the equilibrium there")
+        return 0
+    wanted = range(len(hps)) if args.hopf == "all" else [int(args.hopf)]
+    out = args.out or DEFAULT_OUT / "branch"
+    branches, done = [], []
+    for i in wanted:
+        if not 0 <= i < len(hps):
+            raise ParameterError(f"--hopf {i}: there are {len(hps)} Hopf points (0..{len(hps) - 1})")
+        hp = hps[i]
+        if any(abs(hp.value - v) < 1e-6 * max(1.0, abs(v)) for v in done):
+            print(f"Hopf point {i} ({args.param} = {hp.value:.6g}) lies on a branch already computed")
+            continue
+        br = continue_hb(model, args.param, hp, harmonics=args.harmonics, bounds=(lo, hi), max_steps=args.max_steps,
+                         amplitude_bound=args.amplitude_bound, method=args.method, solver=args.solver)
+        done += [s.value for s in br.special if s.kind == "hopf"]
+        branches.append(br)
+        print(br.summary())
+        for ext in ("json", "csv"):
+            print(f"wrote {br.save(out / f'{args.name}_{i}.{ext}')}")
+    png = plot_bifurcation(branches, out / f"{args.name}.png", dof=args.dof, kind=args.kind,
+                           equilibrium=sweep(model, args.param, (lo, hi), 301))
+    print(f"wrote {png}")
+    return 0
+
+
 def _run_studies(studies, out: Path, quick: bool) -> int:
     failed = 0
     t_all = time.perf_counter()
@@ -145,6 +182,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", default="hopf_curves", help="file name stem")
     p.set_defaults(func=cmd_hopf_curve)
 
+    p = sub.add_parser("branch", help="harmonic-balance branches of periodic solutions from Hopf points")
+    _add_model_args(p)
+    p.add_argument("--param", default="kx", help="continuation parameter (default kx)")
+    p.add_argument("--range", dest="range_", nargs=2, type=float, metavar=("LO", "HI"), default=(3.0, 40.0))
+    p.add_argument("--harmonics", nargs="+", type=int, default=[1], help="harmonics, e.g. 1 3 5 (default 1)")
+    p.add_argument("--hopf", default="all", help="index of the Hopf point to start from, or 'all' (default)")
+    p.add_argument("--method", default="arclength", choices=("arclength", "natural"))
+    p.add_argument("--solver", default="newton", choices=("newton", "ipopt"))
+    p.add_argument("--max-steps", type=int, default=2000)
+    p.add_argument("--amplitude-bound", type=float, default=None)
+    p.add_argument("--dof", default="x", help="DOF plotted (default x)")
+    p.add_argument("--kind", default="first", choices=("first", "peak"), help="amplitude measure plotted")
+    p.add_argument("--name", default="branch", help="file name stem")
+    p.set_defaults(func=cmd_branch)
+
     p = sub.add_parser("run", help="run one problem file (problems/<name>.py)")
     p.add_argument("problem", help="path or name of a problem in problems/")
     p.add_argument("--out", type=Path, default=None)
@@ -161,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "range_", None) is not None:
+    if getattr(args, "range_", None) is not None and args.command == "stability":
         args.start, args.stop = args.range_
     try:
         return args.func(args)

@@ -224,6 +224,18 @@ class HarmonicBalance:
             cache[key] = (x, pd, res)
         return cache[key]
 
+    def continuation_problem(self, param: str):
+        """The :class:`~casquealer.continuation.CasadiResidual` of :meth:`residual_function`,
+        built once per model structure, HB settings and parameter (cached on the model)."""
+        from .continuation import CasadiResidual
+
+        key = ("hb_problem", self.harmonics, self.constant, self.n_time, self.phase_dof, param)
+        cache = self.model._shared
+        if key not in cache:
+            x, d, r = self.residual_function(param)
+            cache[key] = CasadiResidual(x, r, d, sparse=False)
+        return cache[key]
+
     def balance_function(self) -> ca.Function:
         """CasADi function (coefficients, omega, p) -> balance residual (no phase condition)."""
         key = ("hb_balance", self.harmonics, self.constant, self.n_time)

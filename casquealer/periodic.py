@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .branch import Branch, BranchPoint
-from .continuation import CasadiResidual, ContinuationOptions, continue_curve
+from .continuation import ContinuationOptions, continue_curve
 from .errors import CasquealerError, ParameterError
 from .hb import HarmonicBalance
 from .linear import HopfPoint
@@ -128,8 +128,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
         k = phase_dof if phase_dof is not None else int(np.argmax(first))
         hb = HarmonicBalance(base, harmonics, constant, n_time, k)
         c0 = hb.from_samples(q)
-    x_sym, d_sym, r_sym = hb.residual_function(param)
-    problem = CasadiResidual(x_sym, r_sym, d_sym, sparse=False)
+    problem = hb.continuation_problem(param)
     build_time = time.perf_counter() - t_build
 
     pv = base.param_vector()

@@ -58,3 +58,16 @@ def test_reproduce_quick_linear_studies(tmp_path, capsys):
     assert "OFF" not in out
     for name in ("fig02/fig02.png", "fig02/fig02.pdf", "fig03/fig03.png", "fig02/fig02.json"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_branch_cli_writes_branch_with_folds(tmp_path, capsys):
+    rc = main(["branch", "--param", "kx", "--range", "3", "40", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    folds = sorted(float(v) for v in re.findall(r"fold at kx = ([0-9.]+)", out))
+    assert len(folds) == 2 and abs(folds[0] - 7.0) < 0.5 and abs(folds[1] - 33.0) < 0.5
+    assert "lies on a branch already computed" in out  # the branch from HP 0 ends at HP 1
+    import casquealer as cq
+    br = cq.Branch.load(tmp_path / "branch_0.json")
+    assert len(br.folds) == 2
+    assert (tmp_path / "branch.png").stat().st_size > 10_000
