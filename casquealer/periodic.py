@@ -68,7 +68,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
                 constant: bool | None = None, phase_dof: str | None = None, direction: int | str = +1,
                 ds: float = 0.02, ds_max: float = 2.0, max_steps: int = 2000, amplitude_bound: float | None = None,
                 start_amplitude: float = 1e-3, method: str = "arclength", solver: str = "newton",
-                tol: float = 1e-10, progress: bool | None = None) -> Branch:
+                tol: float = 1e-10, progress: bool | None = None, stability: bool = True) -> Branch:
     """Continue a branch of periodic solutions in ``param`` by harmonic balance.
 
     Parameters
@@ -97,6 +97,9 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
         Fig. C.11; stops at the first fold, ``stop_reason == "fold"``).
     solver : {"newton", "ipopt"}
         Corrector, see :class:`~casquealer.continuation.ContinuationOptions`.
+    stability : bool
+        Compute Floquet multipliers at every point (:func:`hb_branch_stability`): monodromy along
+        the HB orbit, with Hill's method alongside; sets ``branch.multipliers``, ``branch.stable``.
 
     Returns
     -------
@@ -177,7 +180,93 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
             if runs[-1].closed:
                 break
     elapsed = time.perf_counter() - t0
-    return _assemble_hb_branch(hb, param, runs, base, build_time, elapsed, from_hopf, start, i_amp, bounds)
+    br = _assemble_hb_branch(hb, param, runs, base, build_time, elapsed, from_hopf, start, i_amp, bounds)
+    if stability:
+        hb_branch_stability(br, base, hb)
+    return br
+
+
+def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBalance | None = None) -> Branch:
+    """Floquet multipliers at every point of an HB branch (in place; returns the branch).
+
+    ``branch.multipliers`` are from the variational equations along the HB orbit (they inherit
+    the HB truncation error, measured by ``branch.trivial_error``); Hill's method is computed
+    alongside and ``meta["hill_disagreements"]`` lists the points where the two disagree on
+    the largest nontrivial modulus (by more than 1e-3) or on the verdict. Points where the
+    truncation error could overturn the verdict are listed in ``meta["uncertain_points"]``.
+    Changes of stability between consecutive points are classified from the multipliers and
+    recorded in ``meta["stability_changes"]``.
+    """
+    from .hb_floquet import hb_floquet
+
+    t0 = time.perf_counter()
+    opts = branch.meta["options"]
+    if hb is None:
+        hb = HarmonicBalance(model, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"])
+    n = len(branch)
+    ns = model.n_states
+    mult = np.full((n, ns), np.nan + 0j)
+    hill = np.full((n, ns), np.nan + 0j)
+    stable = np.zeros(n, bool)
+    triv = np.full(n, np.nan)
+    maxabs = np.full(n, np.nan)
+    disagree, uncertain = [], []
+    for i in range(n):
+        x = branch.x[i]
+        if not np.any(x[:-2]):  # the Hopf end point (zero amplitude): equilibrium, no orbit
+            continue
+        m = model.with_params(**{branch.param_name: x[-1]})
+        f = hb_floquet(hb, x[:-2], x[-2], m)
+        mult[i], hill[i], stable[i], triv[i] = f.monodromy, f.hill, f.stable, f.trivial_error
+        maxabs[i] = f.max_nontrivial_abs
+        if not f.agree:
+            disagree.append(i)
+        if f.info["uncertain"]:
+            uncertain.append(i)
+    branch.multipliers, branch.stable, branch.trivial_error = mult, stable, triv
+    branch.meta.update({
+        "stability_method": "Floquet multipliers, monodromy along the HB orbit (CVODES); Hill's method alongside",
+        "hill_multipliers": {"re": hill.real.tolist(), "im": hill.imag.tolist()},
+        "max_nontrivial_abs": maxabs.tolist(),
+        "hill_disagreements": disagree,
+        "uncertain_points": uncertain,
+        "floquet_time": time.perf_counter() - t0,
+    })
+    branch.meta["stability_changes"] = _stability_changes(branch)
+    return branch
+
+
+def _stability_changes(branch: Branch) -> list[dict]:
+    """Where the Floquet verdict changes along a branch, with the multiplier that crossed the unit
+    circle: "+1" (fold if the parameter turns there, else a branch point), "-1" (period
+    doubling) or "complex" (Neimark-Sacker)."""
+    out = []
+    mult = branch.multipliers
+    folds = [f.index for f in branch.folds]
+    for i in range(len(branch) - 1):
+        a, b = mult[i], mult[i + 1]
+        if np.isnan(a).any() or np.isnan(b).any() or branch.stable[i] == branch.stable[i + 1]:
+            continue
+        crossing = _crossing_kind(a, b)
+        kind = {"+1": "fold" if any(abs(i - k) <= 1 for k in folds) else "branch_point",
+                "-1": "period_doubling", "complex": "neimark_sacker"}.get(crossing, "unclassified")
+        out.append({"index": i, "param": float(0.5 * (branch.param[i] + branch.param[i + 1])), "crossing": crossing,
+                    "kind": kind, "from": "stable" if branch.stable[i] else "unstable"})
+    return out
+
+
+def _crossing_kind(a: np.ndarray, b: np.ndarray) -> str:
+    """Which multiplier crossed the unit circle between two sets (trivial one removed)."""
+    def nontrivial(m):
+        return np.delete(m, int(np.argmin(np.abs(m - 1.0))))
+
+    na, nb = nontrivial(a), nontrivial(b)
+    ia = int(np.argmax(np.abs(na)))
+    ib = int(np.argmax(np.abs(nb)))
+    z = nb[ib] if abs(nb[ib]) > abs(na[ia]) else na[ia]  # the one outside the unit circle
+    if abs(z.imag) > 1e-6 * max(1.0, abs(z)):
+        return "complex"
+    return "+1" if z.real > 0 else "-1"
 
 
 def _end_hopf_point(base, param, x_prev, x_end, i_amp):

@@ -21,7 +21,7 @@ def kx_branch(poly, kx_hopf):
 @pytest.fixture(scope="module")
 def mu_branches(poly):
     hp = cq.hopf_points(poly, "mu", (0.0, 1.2))[0]
-    return {h: cq.continue_hb(poly, "mu", start=hp, harmonics=list(h), bounds=(0.4, 1.0))
+    return {h: cq.continue_hb(poly, "mu", start=hp, harmonics=list(h), bounds=(0.4, 1.0), stability=False)
             for h in [(1,), (1, 3, 5)]}
 
 
@@ -130,7 +130,7 @@ def test_hb_converges_with_harmonics(poly):
     hp = cq.hopf_points(poly, "mu", (0.0, 1.2))[0]
     omega, amp = {}, {}
     for H in ([1], [1, 3], [1, 3, 5], [1, 3, 5, 7], [1, 3, 5, 7, 9, 11]):
-        br = cq.continue_hb(poly, "mu", start=hp, harmonics=H, bounds=(0.4, 0.8))
+        br = cq.continue_hb(poly, "mu", start=hp, harmonics=H, bounds=(0.4, 0.8), stability=False)
         assert br.param[-1] == pytest.approx(0.8)
         omega[len(H)], amp[len(H)] = br.omega[-1], br.amplitude("x", "peak")[-1]
     e_w = [abs(omega[k] - omega[6]) for k in (1, 2, 3, 4)]
@@ -270,7 +270,11 @@ def test_round_trip(tmp_path, kx_branch):
     np.testing.assert_array_equal(back.amplitude("x", "peak"), kx_branch.amplitude("x", "peak"))
     np.testing.assert_array_equal(back.joint_strain, kx_branch.joint_strain)
     assert [(s.kind, s.value, s.index) for s in back.special] == [(s.kind, s.value, s.index) for s in kx_branch.special]
-    assert back.meta == kx_branch.meta
+    import json
+    assert json.dumps(back.meta, sort_keys=True) == json.dumps(kx_branch.meta, sort_keys=True)  # NaN-aware
+    np.testing.assert_array_equal(back.multipliers, kx_branch.multipliers)
+    np.testing.assert_array_equal(back.stable, kx_branch.stable)
+    np.testing.assert_array_equal(back.trivial_error, kx_branch.trivial_error)
     assert back.folds[0].value == kx_branch.folds[0].value
     csv = kx_branch.save(tmp_path / "b.csv")
     from casquealer.io import read_csv

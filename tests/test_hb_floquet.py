@@ -1,0 +1,49 @@
+"""Floquet multipliers of HB solutions: monodromy along the HB orbit vs Hill's method."""
+
+import numpy as np
+import pytest
+
+import casquealer as cq
+from casquealer.hb import HarmonicBalance
+from casquealer.hb_floquet import hb_floquet
+
+
+@pytest.fixture(scope="module")
+def branch9(poly):
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    return cq.continue_hb(poly, "kx", start=hp, harmonics=[1, 3, 5, 7, 9], bounds=(3.0, 40.0), stability=False)
+
+
+def point(poly, br, kx, stable_part):
+    idx = np.arange(len(br))
+    mask = (idx > 120) if stable_part else (idx < 117)
+    i = int(np.argmin(np.abs(br.param - kx) + 100 * ~mask))
+    x = br.x[i]
+    m = poly.with_params(kx=x[-1])
+    hb = HarmonicBalance(m, br.meta["options"]["harmonics"], phase_dof=br.meta["options"]["phase_dof"])
+    return i, x, m, hb
+
+
+@pytest.mark.parametrize("kx, stable_part, expect_stable", [(27.0, True, True), (12.0, True, True),
+                                                             (7.3, False, False)])
+def test_stability_on_the_fig6_branch(poly, branch9, kx, stable_part, expect_stable):
+    # the paper's reading of Fig. 6: the large-amplitude branch between the folds is stable, the
+    # small-amplitude branch between the Hopf point near 7.6 and the fold near 7 unstable
+    i, x, m, hb = point(poly, branch9, kx, stable_part)
+    f = hb_floquet(hb, x[:-2], x[-2], m)
+    assert f.trivial_error < 1e-3  # nine harmonics: the HB orbit is close to a true orbit
+    assert f.stable == expect_stable and not f.info["uncertain"]
+    assert f.agree  # Hill's method gives the same largest nontrivial multiplier
+    assert abs(f.info["max_nontrivial_hill"] - f.info["max_nontrivial_monodromy"]) < 1e-5
+
+
+def test_truncation_error_shows_in_trivial_multiplier(poly, branch9):
+    # HB {1} orbits are far from true orbits on this strongly nonlinear branch: the trivial
+    # multiplier says so (the HB truncation indicator)
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    b1 = cq.continue_hb(poly, "kx", start=hp, harmonics=[1], bounds=(3.0, 40.0))
+    i = int(np.argmin(np.abs(b1.param - 27.0) + 100 * (np.arange(len(b1)) < 150)))
+    assert b1.trivial_error[i] > 1e-2
+    assert b1.stable[i]  # the moduli still say stable
+    assert b1.multipliers.shape == (len(b1), 6)
+    assert b1.meta["hill_disagreements"] == [] or len(b1.meta["hill_disagreements"]) < 5
