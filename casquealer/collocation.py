@@ -1,0 +1,1260 @@
+"""Orthogonal collocation for periodic orbits of any :class:`~casquealer.system.System`.
+
+The orbit of y' = f(y, p) with unknown period T is sought in normalised time tau = t / T on
+[0, 1], where it satisfies
+
+    dy/dtau = T f(y, p),        y(1) = y(0),        int_0^1 <y(tau), y_ref'(tau)> dtau = 0.
+
+The last condition is AUTO's integral phase condition: it fixes the time shift of the orbit
+relative to a reference orbit y_ref (the previous solution or the initial guess).
+
+Discretisation
+--------------
+The mesh 0 = tau_0 < tau_1 < ... < tau_N = 1 (``ntst`` = N intervals, uniform or given) has
+interval lengths h_i. On interval i the orbit is the polynomial of degree m (``ncol``)
+
+    y(tau_i + h_i s) = sum_{k=0}^{m} Y_{i,k} l_k(s),     s in [0, 1],
+
+with l_k the Lagrange basis on the nodes s_0 = 0 < s_1 < ... < s_m, where s_1..s_m are the m
+Gauss-Legendre points (``scheme="gauss"``, superconvergent: error O(h^{2m}) at the mesh points)
+or the Radau IIA points (``scheme="radau"``, s_m = 1, order 2m - 1), from
+``casadi.collocation_points``. The equations are
+
+    collocation   sum_k Y_{i,k} l_k'(s_j) - h_i T f(Y_{i,j}, p) = 0,   j = 1..m,
+    continuity    sum_k Y_{i,k} l_k(1) - Y_{i+1,0} = 0,   (Y_{N,0} := Y_{0,0}: periodicity)
+    phase         sum_i sum_j w_j <Y_{i,j}, sum_k Yref_{i,k} l_k'(s_j)> = 0,
+
+where w_j are the quadrature weights of the collocation points (the h_i of the quadrature and
+the 1/h_i of the derivative cancel). That is N(m+1)n + 1 equations for the N(m+1)n values Y
+and T: a square system at fixed parameters; one equation short (a curve) when a parameter
+is free.
+
+Unknown layout
+--------------
+``x = [Y_{0,0}, Y_{0,1}, ..., Y_{0,m}, Y_{1,0}, ..., Y_{N-1,m}, T, param]``, each Y_{i,k} a block
+of n states: the value of state s at node k of interval i is ``x[(i*(m+1) + k)*n + s]``. T is
+``x[N(m+1)n]`` and the free parameter (continuation form only) is ``x[-1]``. The data vector
+of the continuation form is ``[Yref (same layout as Y), the other parameters (in
+System.param_names order without the free one), h (N interval lengths)]``.
+
+The residual is built symbolically once per (system structure, ntst, ncol, scheme) and cached
+in ``system._shared`` (shared by all parameter variants of a model): parameters, the
+reference orbit and the mesh are inputs, so changing any of them (continuation, mesh
+adaptation) never rebuilds anything.
+
+Jacobian and linear algebra
+---------------------------
+``ca.jacobian`` of the whole residual is pathologically slow here (brake model: 7 s at N = 40,
+30 s at N = 80): the phase row is dense and so are the T and parameter columns, which defeats
+CasADi's one-sided colouring. The Jacobian is therefore assembled by row blocks (banded
+collocation/continuity rows in forward mode, the dense phase row in reverse mode), 0.15 s
+and 0.3 s. Newton steps are solved by :class:`CondensedSolver`: the inner collocation values
+are eliminated interval by interval (small dense solves) and the remaining cyclic
+block-bidiagonal bordered system in the mesh values is solved by a stable-when-bounded
+recursion (sparse LU with pivoting as fallback). That is 10-15x faster than SuperLU on the
+full Jacobian (brake, N = 80: 1.2 ms against 17 ms per factorisation), and it yields the
+interval transfer matrices of :mod:`casquealer.floquet` as a by-product.
+
+Solvers -- measurement (2-core machine shared with other jobs, casadi 3.8.2, warm caches,
+median of 5 solves from the converged orbit with states scaled by 1.02 and period by 1.01,
+|F|_inf <= 1e-10, solver time only; ``python -m casquealer.collocation``):
+
+    ============================  ======================  ===================================
+    problem                       Newton (condensation)   IPOPT (feasibility, f = 0, L-BFGS)
+    ============================  ======================  ===================================
+    Van der Pol, N=40, m=4        2.5 ms, 3 iterations    11 ms, 3 iterations
+    Van der Pol, N=80, m=4        3.2 ms, 3 iterations    20 ms, 3 iterations
+    brake (poly), N=40, m=4       5.0 ms, 3 iterations    72 ms, 3 iterations
+    brake (poly), N=80, m=4       9.8 ms, 3 iterations    175 ms, 3 iterations
+    ============================  ======================  ===================================
+
+One-off costs per (model structure, N, m): the symbolic residual 0.1-0.26 s, the Newton
+function 0.03-0.31 s, the IPOPT solver (first call) 0.08-0.8 s. Newton is the default; IPOPT
+solves the same feasibility problem (the primal step of a square equality-constrained
+problem does not depend on the Hessian, hence the limited-memory option; its constraint
+Jacobian is the row-block one passed as ``custom_jacobian``) and is kept as an option.
+Newton takes full steps and backtracks only against blow-up: a line search on |F| pulls the
+iterates onto the always-present trivial solution (Y = equilibrium), which was observed to
+make starts from half-amplitude guesses collapse.
+
+Mesh adaptation (``adapt=k``) re-distributes the mesh k times so that h_i^{m+1} |y^{(m+1)}| is
+equidistributed (de Boor): |y^{(m+1)}| on each interval is estimated from the jumps of the
+piecewise-constant m-th derivative of the collocation polynomials between neighbouring
+intervals (as AUTO does), the new mesh equidistributes the integral of |y^{(m+1)}|^{1/(m+1)},
+and the orbit is re-interpolated onto it and solved again. Measured on the relaxation
+oscillation of Van der Pol at mu = 5 with N = 40, m = 4: period error 3e-3 on the uniform
+mesh, 3e-8 after one pass; further passes do not improve it (1e-7..2e-7, the estimate is
+noisy), so ``adapt=1`` is the useful setting.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from typing import TYPE_CHECKING, Any, Sequence
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .continuation import CasadiResidual
+from .errors import ConvergenceError, ParameterError
+from .orbit import PeriodicOrbit
+from .system import System
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .linear import HopfPoint
+
+__all__ = ["CollocationTable", "collocation_table", "CondensedSolver", "Collocation", "CollocationProblem",
+           "periodic_orbit", "orbit_nodes", "node_times", "adapt_mesh", "initial_orbit_from_hopf", "benchmark_solvers"]
+
+SCHEMES = {"gauss": "legendre", "legendre": "legendre", "radau": "radau"}
+SOLVERS = ("newton", "ipopt")
+DEFAULT_SOLVER = "newton"
+
+
+# ------------------------------------------------------------------------------------------
+# numeric tables of the scheme
+# ------------------------------------------------------------------------------------------
+class CollocationTable:
+    """Lagrange basis tables of a collocation scheme of degree ``ncol`` on [0, 1].
+
+    Attributes
+    ----------
+    nodes : ndarray (m+1,)
+        s_0 = 0 followed by the m collocation points.
+    D : ndarray (m+1, m)
+        D[k, j] = l_k'(s_{j+1}), derivative of basis k at collocation point j.
+    end : ndarray (m+1,)
+        end[k] = l_k(1).
+    weights : ndarray (m,)
+        Quadrature weights of the collocation points (Gauss: exact to degree 2m-1).
+    dm : ndarray (m+1,)
+        m-th derivative of each basis polynomial (a constant).
+    """
+
+    def __init__(self, ncol: int, scheme: str = "gauss"):
+        if scheme not in SCHEMES:
+            raise ParameterError(f"unknown collocation scheme {scheme!r}; choose 'gauss' or 'radau'")
+        if int(ncol) != ncol or not 1 <= ncol <= 9:
+            raise ParameterError(f"ncol must be an integer in 1..9, got {ncol!r}")
+        m = int(ncol)
+        self.ncol, self.scheme = m, "radau" if scheme == "radau" else "gauss"
+        c = np.array(ca.collocation_points(m, SCHEMES[scheme]), float)
+        self.points = c
+        self.nodes = np.r_[0.0, c]
+        V = np.vander(self.nodes, m + 1, increasing=True)
+        C = np.linalg.inv(V)  # l_k(s) = sum_q C[q, k] s^q
+        q = np.arange(m + 1)
+        self.coef = C
+        self.D = np.array([[np.sum(q[1:] * C[1:, k] * s ** (q[1:] - 1)) for s in c] for k in range(m + 1)])
+        self.end = C.sum(axis=0)
+        self.dm = math.factorial(m) * C[m, :]
+        Vc = np.vander(c, m, increasing=True)
+        Cc = np.linalg.inv(Vc)
+        self.weights = (Cc / (np.arange(m) + 1.0)[:, None]).sum(axis=0)
+
+    @property
+    def radau(self) -> bool:
+        return self.scheme == "radau"
+
+    def basis(self, s: np.ndarray) -> np.ndarray:
+        """l_k(s) for all k: array (len(s), m+1)."""
+        s = np.atleast_1d(s)
+        return np.vander(s, self.ncol + 1, increasing=True) @ self.coef
+
+
+# ------------------------------------------------------------------------------------------
+# fast evaluation of CasADi functions into preallocated numpy buffers
+# ------------------------------------------------------------------------------------------
+class _Evaluator:
+    """Evaluate a CasADi function with the buffer API (no DM conversions); outputs are the
+    nonzeros (CSC order for sparse outputs)."""
+
+    def __init__(self, f: ca.Function):
+        self.f = f
+        self.buf, self._ev = f.buffer()
+        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self.args):
+            self.buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self.buf.set_res(i, memoryview(r))
+        self.sparsity = [f.sparsity_out(i) for i in range(f.n_out())]
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for a, v in zip(self.args, args):
+            a[:] = np.asarray(v, float).ravel()
+        self._ev()
+        return [r.copy() for r in self.res]
+
+    def csc(self, k: int, nz: np.ndarray) -> sp.csc_matrix:
+        s = self.sparsity[k]
+        return sp.csc_matrix((nz, np.asarray(s.row()), np.asarray(s.colind())), shape=(s.size1(), s.size2()))
+
+
+# ------------------------------------------------------------------------------------------
+# structured linear solver: condensation of the inner collocation values
+# ------------------------------------------------------------------------------------------
+class CondensedSolver:
+    """Solve bordered collocation systems by condensing the inner collocation unknowns.
+
+    The Jacobian of the collocation residual (rows: N interval blocks of m n collocation and n
+    continuity equations, then any further rows; columns: N interval blocks of (m+1) n node
+    values, then k border columns such as T and the parameter) is split per interval into
+
+        collocation   Bc_i dY_{i,0} + Ac_i dY_{i,in} + Zc_i dz = rc_i
+        continuity    Bk_i dY_{i,0} + Ak_i dY_{i,in} + C_i dY_{i+1,0} + Zk_i dz = rk_i
+
+    The inner values are eliminated interval by interval, dY_{i,in} = a_i + S_i dY_{i,0} + W_i dz
+    (batched dense solves with Ac_i), leaving the cyclic block-bidiagonal bordered system
+
+        (Bk_i + Ak_i S_i) dY_{i,0} + C_i dY_{i+1,0} + (Zk_i + Ak_i W_i) dz = rk_i - Ak_i a_i,
+        sum_i (E0_i + Ein_i S_i) dY_{i,0} + (Ez + sum_i Ein_i W_i) dz = re - sum_i Ein_i a_i
+
+    in the N n mesh values and dz (the dense rows E are the phase condition and any rows the
+    caller borders the Jacobian with, e.g. the arclength equation), solved by sparse LU.
+    ``Bk_i + Ak_i S_i`` is the interval transfer matrix T_i of :mod:`casquealer.floquet`.
+    The cost is linear in N and about 10x below a sparse LU of the full Jacobian.
+    """
+
+    def __init__(self, N: int, m: int, n: int, sparsity: ca.Sparsity):
+        self.N, self.m, self.n = N, m, n
+        nb = (m + 1) * n
+        self.nb, self.nY = nb, N * nb
+        self.nrow, self.ncol = sparsity.size1(), sparsity.size2()
+        self.k = self.ncol - self.nY
+        self.nnz = sparsity.nnz()
+        row = np.asarray(sparsity.row(), int)
+        colind = np.asarray(sparsity.colind(), int)
+        col = np.repeat(np.arange(self.ncol), np.diff(colind))
+        pos = np.arange(len(row))
+        zero = self.nnz  # index of an appended 0.0
+        nY = self.nY
+        struct_r, struct_c = row < nY, col < nY
+        same = struct_r & struct_c & (row // nb == col // nb)
+        self.idx_blk = np.full((N, nb, nb), zero)
+        self.idx_blk[row[same] // nb, row[same] % nb, col[same] % nb] = pos[same]
+        other = struct_r & struct_c & ~same
+        ri, ci = row[other] // nb, col[other] // nb
+        ok = (ci == (ri + 1) % N) & (col[other] % nb < n) & (row[other] % nb >= m * n)
+        if not np.all(ok):
+            raise ValueError("Jacobian does not have the collocation block structure")
+        self.idx_next = np.full((N, n, n), zero)
+        self.idx_next[ri, row[other] % nb - m * n, col[other] % nb] = pos[other]
+        bord = struct_r & ~struct_c
+        self.idx_z = np.full((N, nb, self.k), zero)
+        self.idx_z[row[bord] // nb, row[bord] % nb, col[bord] - nY] = pos[bord]
+        ext = row >= nY
+        self.q_jac = self.nrow - nY
+        self.idx_e = np.full((self.q_jac, self.ncol), zero)
+        self.idx_e[row[ext] - nY, col[ext]] = pos[ext]
+        # COO pattern of the reduced matrix: N n continuity rows, then k extra rows
+        nr = N * n + self.k
+        I = np.arange(N)
+        rr = (I[:, None, None] * n + np.arange(n)[None, :, None]) * np.ones((1, 1, n), int)
+        cc_self = (I[:, None, None] * n + np.arange(n)[None, None, :]) * np.ones((1, n, 1), int)
+        cc_next = (((I + 1) % N)[:, None, None] * n + np.arange(n)[None, None, :]) * np.ones((1, n, 1), int)
+        rz = (I[:, None, None] * n + np.arange(n)[None, :, None]) * np.ones((1, 1, self.k), int)
+        cz = N * n + np.arange(self.k)[None, None, :] * np.ones((N, n, 1), int)
+        re = N * n + np.arange(self.k)[:, None] * np.ones((1, nr), int)
+        ce = np.arange(nr)[None, :] * np.ones((self.k, 1), int)
+        self._rows = np.concatenate([rr.ravel(), rr.ravel(), rz.ravel(), re.ravel()])
+        self._cols = np.concatenate([cc_self.ravel(), cc_next.ravel(), cz.ravel(), ce.ravel()])
+        self._shape = (nr, nr)
+        self._minus_eye = np.broadcast_to(-np.eye(n), (N, n, n))
+        self.last_transfer: np.ndarray | None = None
+        self.recursion = True
+        self.stats = {"recursion": 0, "lu": 0}
+
+    #: largest growth max_i |P_i| of the transfer-matrix products accepted by the recursion
+    GROWTH_LIMIT = 1e4
+
+    def _solve_recursion(self, Tm, G, c, Ered0, Eredz, cre):
+        """Shooting-type solve of the reduced system when its products stay bounded.
+
+        y_{i+1} = T_i y_i + G_i z - c_i gives y_i = P_i y_0 + Q_i z + q_i; periodicity
+        (P_N - I) y_0 + Q_N z + q_N = 0 and the bordering rows form an (n + k) dense system.
+        Returns None (caller falls back to sparse LU with pivoting) when max |P_i| exceeds
+        GROWTH_LIMIT, where this elimination would lose accuracy.
+        """
+        N, n, k = self.N, self.n, self.k
+        H = np.empty((N + 1, n, n + k + 1))
+        H[0] = 0.0
+        H[0, :, :n] = np.eye(n)
+        add = np.concatenate([np.zeros((N, n, n)), G, -c[:, :, None]], axis=2)
+        for i in range(N):
+            H[i + 1] = Tm[i] @ H[i] + add[i]
+        if not np.all(np.isfinite(H)) or np.abs(H[:, :, :n]).max() > self.GROWTH_LIMIT:
+            return None
+        top = H[N].copy()
+        top[:, :n] -= np.eye(n)
+        bottom = np.einsum("qis,isr->qr", Ered0, H[:N])
+        bottom[:, n:n + k] += Eredz
+        Msm = np.vstack([top[:, :n + k], bottom[:, :n + k]])
+        rhs = np.r_[-top[:, n + k], cre - bottom[:, n + k]]
+        try:
+            u = np.linalg.solve(Msm, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        y = H[:N, :, :n + k] @ u + H[:N, :, n + k]
+        return np.r_[y.ravel(), u[n:]]
+
+    def transfer_matrices(self, nz: np.ndarray) -> np.ndarray:
+        """Interval transfer matrices T_i (N, n, n) from the Jacobian nonzeros: with the border
+        unknowns (T, parameter) held fixed, dY_{i+1,0} = T_i dY_{i,0},
+        T_i = -C_i^{-1} (Bk_i - Ak_i Ac_i^{-1} Bc_i)."""
+        n, mn = self.n, self.m * self.n
+        A, Cn, _, _ = self.blocks(nz)
+        S = -np.linalg.solve(A[:, :mn, n:], A[:, :mn, :n])
+        Tm = A[:, mn:, :n] + A[:, mn:, n:] @ S
+        return -np.linalg.solve(Cn, Tm)
+
+    def monodromy(self, nz: np.ndarray) -> np.ndarray:
+        """M = T_{N-1} ... T_0 (see :func:`casquealer.floquet.monodromy_condensation`)."""
+        M = np.eye(self.n)
+        for Ti in self.transfer_matrices(nz):
+            M = Ti @ M
+        return M
+
+    def blocks(self, nz: np.ndarray):
+        v = np.r_[np.asarray(nz, float), 0.0]
+        return v[self.idx_blk], v[self.idx_next], v[self.idx_z], v[self.idx_e]
+
+    def solve(self, nz: np.ndarray, rhs: np.ndarray, extra_rows: np.ndarray | None = None) -> np.ndarray:
+        """Solve [J; extra_rows] dx = rhs for J given by its nonzeros ``nz`` (CasADi order).
+
+        ``extra_rows`` (q x ncol, dense) must make the system square: q_jac + q = k.
+        """
+        N, m, n, k, nb = self.N, self.m, self.n, self.k, self.nb
+        mn = m * n
+        A, Cn, Z, E = self.blocks(nz)
+        if extra_rows is not None:
+            E = np.vstack([E, np.atleast_2d(np.asarray(extra_rows, float))])
+        if E.shape[0] != k:
+            raise ValueError(f"system is not square: {E.shape[0]} bordering rows for {k} border columns")
+        rhs = np.asarray(rhs, float)
+        rs = rhs[:self.nY].reshape(N, nb)
+        r_e = rhs[self.nY:]
+        Ac, Bc, Zc = A[:, :mn, n:], A[:, :mn, :n], Z[:, :mn, :]
+        Ak, Bk, Zk = A[:, mn:, n:], A[:, mn:, :n], Z[:, mn:, :]
+        R = np.concatenate([rs[:, :mn, None], -Bc, -Zc], axis=2)
+        X = np.linalg.solve(Ac, R)  # (N, mn, 1 + n + k)
+        a, S, W = X[:, :, 0], X[:, :, 1:1 + n], X[:, :, 1 + n:]
+        Tm = Bk + Ak @ S
+        G = Zk + Ak @ W
+        c = rs[:, mn:] - np.einsum("irs,is->ir", Ak, a)
+        Ey = E[:, :self.nY].reshape(k, N, nb)
+        E0, Ein, Ez = Ey[:, :, :n], Ey[:, :, n:], E[:, self.nY:]
+        Ered0 = E0 + np.einsum("qis,isr->qir", Ein, S)  # (k, N, n)
+        Eredz = Ez + np.einsum("qis,isr->qr", Ein, W)
+        cre = r_e - np.einsum("qis,is->q", Ein, a)
+        self.last_transfer = Tm
+        sol = None
+        if self.recursion and np.array_equal(Cn, self._minus_eye):
+            sol = self._solve_recursion(Tm, G, c, Ered0, Eredz, cre)
+        if sol is None:
+            data = np.concatenate([Tm.ravel(), Cn.ravel(), G.ravel(),
+                                   np.concatenate([Ered0.reshape(k, -1), Eredz], axis=1).ravel()])
+            M = sp.csc_matrix((data, (self._rows, self._cols)), shape=self._shape)
+            sol = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1).solve(np.r_[c.ravel(), cre])
+            self.stats["lu"] += 1
+        else:
+            self.stats["recursion"] += 1
+        dY0 = sol[:N * n].reshape(N, n)
+        dz = sol[N * n:]
+        din = a + np.einsum("isr,ir->is", S, dY0) + W @ dz
+        return np.r_[np.concatenate([dY0, din], axis=1).ravel(), dz]
+
+
+# ------------------------------------------------------------------------------------------
+# the symbolic core, built once per (system structure, ntst, ncol, scheme)
+# ------------------------------------------------------------------------------------------
+class _Core:
+    def __init__(self, system: System, ntst: int, ncol: int, scheme: str):
+        if int(ntst) != ntst or ntst < 2:
+            raise ParameterError(f"ntst must be an integer >= 2, got {ntst!r}")
+        t0 = time.perf_counter()
+        self.tab = tab = collocation_table(ncol, scheme)
+        n, N, m = system.n_states, int(ntst), tab.ncol
+        self.n, self.N, self.m = n, N, m
+        self.param_names = list(system.param_names)
+        self.nY = nY = N * (m + 1) * n
+        self.Y = Y = ca.SX.sym("Y", nY)
+        self.T = T = ca.SX.sym("T")
+        self.psyms = [ca.SX.sym(f"p_{name}") for name in self.param_names]
+        p = ca.vertcat(*self.psyms)
+        self.Yref = Yref = ca.SX.sym("Yref", nY)
+        self.h = h = ca.SX.sym("h", N)
+        Ym = ca.reshape(Y, n, N * (m + 1))
+        Yr = ca.reshape(Yref, n, N * (m + 1))
+        inner = [i * (m + 1) + j for i in range(N) for j in range(1, m + 1)]
+        Yc = Ym[:, inner]
+        Fc = system.rhs.map(N * m)(Yc, ca.repmat(p, 1, N * m))
+        D, end, w = ca.DM(tab.D), ca.DM(tab.end), tab.weights
+        parts, phase = [], 0
+        for i in range(N):
+            Yi = Ym[:, i * (m + 1):(i + 1) * (m + 1)]
+            col = ca.mtimes(Yi, D) - h[i] * T * Fc[:, i * m:(i + 1) * m]
+            nxt = ((i + 1) % N) * (m + 1)
+            cont = ca.mtimes(Yi, end) - Ym[:, nxt]
+            parts += [ca.vec(col), cont]
+            dref = ca.mtimes(Yr[:, i * (m + 1):(i + 1) * (m + 1)], D)
+            for j in range(m):
+                phase += w[j] * ca.dot(Yi[:, j + 1], dref[:, j])
+        self.main = ca.vertcat(*parts)
+        self.phase = phase
+        self.residual = ca.vertcat(self.main, phase)
+        # amplitude condition (start from a Hopf point): projection onto phi(tau) = Re(v e^{2 pi i tau})
+        self.Phi = Phi = ca.SX.sym("Phi", N * m * n)
+        self.yeq = yeq = ca.SX.sym("yeq", n)
+        self.eps = eps = ca.SX.sym("eps")
+        Phim = ca.reshape(Phi, n, N * m)
+        num, den = 0, 0
+        for i in range(N):
+            for j in range(m):
+                c = i * m + j
+                num += h[i] * w[j] * ca.dot(Yc[:, c] - yeq, Phim[:, c])
+                den += h[i] * w[j] * ca.dot(Phim[:, c], Phim[:, c])
+        self.amp_eq = num / den - eps
+        self.build_time = time.perf_counter() - t0
+        self._funcs: dict = {}
+
+    def jacobian(self, x: ca.SX, amplitude: bool = False) -> ca.SX:
+        """d(residual)/dx, assembled row block by row block.
+
+        ``ca.jacobian`` of the whole residual is very slow here (about 30 s for the brake model at
+        N = 80): the phase row is dense and so are the T and parameter columns, which defeats
+        CasADi's one-sided colouring. The banded collocation/continuity block (forward mode, few
+        colours) and the dense phase (and amplitude) rows (reverse mode) are differentiated
+        separately, which takes a fraction of a second.
+        """
+        blocks = [ca.jacobian(self.main, x), ca.jacobian(self.phase, x)]
+        if amplitude:
+            blocks.append(ca.jacobian(self.amp_eq, x))
+        return ca.vertcat(*blocks)
+
+    # -- functions, built lazily ------------------------------------------------------------
+    def fixed_function(self) -> tuple[ca.Function, _Evaluator]:
+        """(x = [Y, T], data = [Yref, p, h]) -> (r, J)."""
+        if "fixed" not in self._funcs:
+            x = ca.vertcat(self.Y, self.T)
+            data = ca.vertcat(self.Yref, *self.psyms, self.h)
+            J = self.jacobian(x)
+            f = ca.Function("coll_fixed", [x, data], [self.residual, J], ["x", "data"], ["r", "J"])
+            self._funcs["fixed"] = (f, _Evaluator(f), x, data)
+        return self._funcs["fixed"][:2]
+
+    def condensed(self, f: ca.Function) -> CondensedSolver:
+        """A CondensedSolver for the Jacobian output of ``f`` (cached by function name)."""
+        key = ("condensed", f.name(), f.sparsity_out(1).nnz(), f.sparsity_out(1).size2())
+        if key not in self._funcs:
+            self._funcs[key] = CondensedSolver(self.N, self.m, self.n, f.sparsity_out(1))
+        return self._funcs[key]
+
+    def free_symbols(self, k: int):
+        x = ca.vertcat(self.Y, self.T, self.psyms[k])
+        data = ca.vertcat(self.Yref, *[s for i, s in enumerate(self.psyms) if i != k], self.h)
+        return x, data
+
+    def amp_function(self, k: int) -> tuple[ca.Function, _Evaluator]:
+        """(x = [Y, T, p_k], data = [Yref, p_other, h, Phi, yeq, eps]) -> (r, J), square."""
+        key = ("amp", k)
+        if key not in self._funcs:
+            x, data = self.free_symbols(k)
+            data = ca.vertcat(data, self.Phi, self.yeq, self.eps)
+            r = ca.vertcat(self.residual, self.amp_eq)
+            f = ca.Function("coll_amp", [x, data], [r, self.jacobian(x, amplitude=True)], ["x", "data"], ["r", "J"])
+            self._funcs[key] = (f, _Evaluator(f))
+        return self._funcs[key]
+
+    def residual_function(self, x: ca.SX, data: ca.SX, extra: ca.SX | None = None,
+                          extra_data: ca.SX | None = None, name: str = "g") -> ca.Function:
+        """(x, data) -> residual (plus ``extra`` rows) as a Function whose Jacobian is supplied
+        (``custom_jacobian``, assembled by row blocks), for solvers that differentiate it
+        themselves (IPOPT): CasADi's own Jacobian of this residual takes tens of seconds."""
+        rows = [self.main, self.phase] + ([extra] if extra is not None else [])
+        data_all = data if extra_data is None else ca.vertcat(data, extra_data)
+        g = ca.vertcat(*rows)
+        Jx = ca.vertcat(*[ca.jacobian(r, x) for r in rows])
+        Jd = ca.vertcat(*[ca.jacobian(r, data_all) for r in rows])
+        out = ca.SX.sym("g_out", g.numel())
+        jac = ca.Function(f"jac_{name}", [x, data_all, out], [Jx, Jd])
+        return ca.Function(name, [x, data_all], [g], {"custom_jacobian": jac, "jac_penalty": 0})
+
+    def ipopt_solver(self, tol: float, max_iter: int) -> ca.Function:
+        """IPOPT on the square feasibility problem F(x; data) = 0, zero objective.
+
+        The primal step of a square equality-constrained problem does not depend on the
+        Hessian of the Lagrangian, so the limited-memory approximation is used; the constraint
+        Jacobian is the exact row-block one (``residual_function``).
+        """
+        key = ("ipopt", tol, max_iter)
+        if key not in self._funcs:
+            x = ca.vertcat(self.Y, self.T)
+            data = ca.vertcat(self.Yref, *self.psyms, self.h)
+            g = self.residual_function(x, data)
+            X, P = ca.MX.sym("x", x.numel()), ca.MX.sym("p", data.numel())
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                    "ipopt.tol": tol, "ipopt.constr_viol_tol": tol, "ipopt.max_iter": max_iter,
+                    "ipopt.hessian_approximation": "limited-memory"}
+            self._funcs[key] = ca.nlpsol("coll_ipopt", "ipopt", {"x": X, "p": P, "f": 0, "g": g(X, P)}, opts)
+        return self._funcs[key]
+
+
+def _core(system: System, ntst: int, ncol: int, scheme: str) -> _Core:
+    scheme = "radau" if scheme == "radau" else ("gauss" if scheme in SCHEMES else scheme)
+    key = ("collocation_core", int(ntst), int(ncol), scheme)
+    cache = system._shared
+    if key not in cache:
+        cache[key] = _Core(system, ntst, ncol, scheme)
+    return cache[key]
+
+
+# ------------------------------------------------------------------------------------------
+# mesh and node values
+# ------------------------------------------------------------------------------------------
+def _check_mesh(mesh, ntst: int) -> np.ndarray:
+    if mesh is None:
+        return np.linspace(0.0, 1.0, ntst + 1)
+    mesh = np.asarray(mesh, float).ravel()
+    if len(mesh) != ntst + 1:
+        raise ParameterError(f"mesh must have ntst + 1 = {ntst + 1} points, got {len(mesh)}")
+    if abs(mesh[0]) > 1e-14 or abs(mesh[-1] - 1.0) > 1e-14 or np.any(np.diff(mesh) <= 0):
+        raise ParameterError("mesh must increase strictly from 0 to 1")
+    mesh = mesh.copy()
+    mesh[0], mesh[-1] = 0.0, 1.0
+    return mesh
+
+
+def node_times(mesh: np.ndarray, tab: CollocationTable) -> np.ndarray:
+    """Normalised times of all nodes, shape (N, m+1): mesh[i] + h[i] * s_k."""
+    h = np.diff(mesh)
+    return mesh[:-1, None] + h[:, None] * tab.nodes[None, :]
+
+
+@functools.lru_cache(maxsize=32)
+def collocation_table(ncol: int, scheme: str = "gauss") -> CollocationTable:
+    """Cached :class:`CollocationTable` (treat it as read-only)."""
+    return CollocationTable(ncol, scheme)
+
+
+def orbit_nodes(orbit: PeriodicOrbit) -> tuple[np.ndarray, np.ndarray, CollocationTable]:
+    """Node values Y (N, m+1, n) and mesh of a collocation orbit, read from its samples."""
+    info = orbit.info
+    try:
+        N, m, scheme = int(info["ntst"]), int(info["ncol"]), info["scheme"]
+        mesh = np.asarray(info["mesh"], float)
+    except KeyError:
+        raise ParameterError(f"orbit from method {orbit.method!r} carries no collocation mesh") from None
+    tab = collocation_table(m, scheme)
+    n = orbit.n_states
+    Y = np.empty((N, m + 1, n))
+    if tab.radau:
+        Y[:, :m] = orbit.y[:-1].reshape(N, m, n)
+        Y[:, m] = orbit.y[m::m]
+    else:
+        Y[:] = orbit.y[:-1].reshape(N, m + 1, n)
+    return Y, mesh, tab
+
+
+def _orbit_from_nodes(system: System, Y: np.ndarray, T: float, mesh: np.ndarray, tab: CollocationTable,
+                      info: dict) -> PeriodicOrbit:
+    N, m1, n = Y.shape
+    m = m1 - 1
+    tn = node_times(mesh, tab)
+    if tab.radau:
+        t = np.r_[tn[:, :m].ravel(), 1.0]
+        y = np.vstack([Y[:, :m].reshape(N * m, n), Y[-1, m][None, :]])
+        k = m
+    else:
+        t = np.r_[tn.ravel(), 1.0]
+        y = np.vstack([Y.reshape(N * m1, n), (tab.end @ Y[-1])[None, :]])
+        k = m1
+    info = dict(info, ntst=N, ncol=m, scheme=tab.scheme, mesh=mesh.copy(), interp_nodes=k)
+    return PeriodicOrbit(system, t, y, T, "collocation", info)
+
+
+def _nodes_on_mesh(orbit: PeriodicOrbit, mesh: np.ndarray, tab: CollocationTable) -> np.ndarray:
+    """Values of ``orbit`` at the nodes of (mesh, tab), shape (N, m+1, n); exact copy when the
+    orbit is a collocation orbit on the same mesh and scheme."""
+    info = orbit.info
+    if (orbit.method == "collocation" and info.get("ncol") == tab.ncol and info.get("scheme") == tab.scheme
+            and len(info.get("mesh", ())) == len(mesh) and np.allclose(info["mesh"], mesh, rtol=0, atol=1e-15)):
+        return orbit_nodes(orbit)[0]
+    tn = node_times(mesh, tab)
+    return orbit(tn.ravel()).reshape(tn.shape[0], tn.shape[1], orbit.n_states)
+
+
+# ------------------------------------------------------------------------------------------
+# Newton's method with backtracking on the sparse exact Jacobian
+# ------------------------------------------------------------------------------------------
+def _linear_solve(ev: _Evaluator, cs: "CondensedSolver | None", Jnz: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Newton step: condensation (fast), else sparse LU of the full Jacobian."""
+    if cs is not None:
+        try:
+            dx = cs.solve(Jnz, rhs)
+            if np.all(np.isfinite(dx)):
+                return dx
+        except (np.linalg.LinAlgError, RuntimeError, ValueError):
+            pass
+    return spla.splu(ev.csc(1, Jnz)).solve(rhs)
+
+
+def _newton_sparse(ev: _Evaluator, x0: np.ndarray, data: np.ndarray, tol: float, max_iter: int,
+                   cs: "CondensedSolver | None" = None):
+    t0 = time.perf_counter()
+    x = np.array(x0, float)
+    r, Jnz = ev(x, data)
+    hist = [float(np.linalg.norm(r, np.inf))]
+    reason, it, n_fact = "", 0, 0
+    while hist[-1] > tol:
+        if it >= max_iter:
+            reason = f"no convergence in {max_iter} Newton iterations"
+            break
+        if not np.isfinite(hist[-1]):
+            reason = "residual is not finite"
+            break
+        try:
+            dx = _linear_solve(ev, cs, Jnz, -r)
+            n_fact += 1
+        except RuntimeError as exc:  # singular factor
+            reason = f"singular Jacobian ({exc})"
+            break
+        if not np.all(np.isfinite(dx)):
+            reason = "singular Jacobian (non-finite Newton step)"
+            break
+        # full Newton steps; damping only against blow-up (a line search on |F| pulls the
+        # iterates towards the always-present trivial solution Y = const and was measured to
+        # make starts from moderate guesses collapse onto it)
+        lam = 1.0
+        for _ in range(8):
+            xn = x + lam * dx
+            rn, Jn = ev(xn, data)
+            nn = float(np.linalg.norm(rn, np.inf))
+            if np.isfinite(nn) and nn < 1e3 * max(hist[-1], tol):
+                break
+            lam *= 0.5
+        best = (nn, xn, rn, Jn)
+        hist.append(best[0])
+        x, r, Jnz = best[1], best[2], best[3]
+        it += 1
+        if hist[-1] > 1e8 * max(hist[0], 1.0):
+            reason = "Newton diverged"
+            break
+    converged = hist[-1] <= tol
+    return x, {"solver": "newton", "iterations": it, "linear_solves": n_fact, "residual": hist[-1],
+               "residual_history": hist, "converged": converged, "reason": "" if converged else reason,
+               "time": time.perf_counter() - t0}
+
+
+def _ipopt(core: _Core, x0: np.ndarray, data: np.ndarray, tol: float, max_iter: int):
+    t0 = time.perf_counter()
+    S = core.ipopt_solver(tol, max_iter)
+    nr = core.nY + 1
+    sol = S(x0=x0, p=data, lbg=np.zeros(nr), ubg=np.zeros(nr))
+    st = S.stats()
+    x = np.asarray(sol["x"]).ravel()
+    _, ev = core.fixed_function()
+    r = ev(x, data)[0]
+    res = float(np.linalg.norm(r, np.inf))
+    converged = bool(st.get("success", False)) and res <= max(tol, 1e-9)
+    return x, {"solver": "ipopt", "iterations": int(st.get("iter_count", -1)), "residual": res,
+               "converged": converged, "return_status": st.get("return_status", ""),
+               "reason": "" if converged else f"IPOPT: {st.get('return_status', '?')}", "time": time.perf_counter() - t0}
+
+
+# ------------------------------------------------------------------------------------------
+# the residual in the form of the continuation engine
+# ------------------------------------------------------------------------------------------
+class CollocationProblem(CasadiResidual):
+    """A :class:`~casquealer.continuation.CasadiResidual` for the collocation equations with one
+    free parameter, built fast (row-block Jacobian, see :meth:`_Core.jacobian`) and evaluated
+    through CasADi's buffer API; the Jacobian is a scipy CSC matrix.
+
+    Equivalent to ``CasadiResidual(col.x, col.residual, col.data, sparse=True)`` but that
+    constructor differentiates the whole residual at once, which takes ~30 s at N = 80 for the
+    brake model instead of ~0.3 s.
+    """
+
+    def __init__(self, col: "Collocation"):
+        if col.param is None:
+            raise ParameterError("CollocationProblem needs a Collocation with a free parameter (param=...)")
+        x, data, r = col.x, col.data, col.residual
+        J = col.core.jacobian(x)
+        self.n = x.numel()
+        self.m = r.numel()
+        self.has_data = True
+        self.fun = ca.Function("F", [x, data], [r, J])
+        self.res_fun = ca.Function("r", [x, data], [r])
+        self.sparse = True
+        self._pattern = J.sparsity()
+        self._ev = _Evaluator(self.fun)
+        self._N, self._m, self._n = col.ntst, col.ncol, col.core.n
+        self._cs: CondensedSolver | None = None
+        self._core = col.core
+        self._symbols = (x, r, data)
+        self._ipopt = None
+
+    def ipopt_correct(self, x_guess: np.ndarray, data, c: np.ndarray, beta: float, tol: float):
+        """IPOPT corrector of the continuation engine: [F(x, data); c . x - beta] = 0, zero
+        objective, with the supplied row-block Jacobian (see :meth:`_Core.residual_function`)."""
+        if self._ipopt is None:
+            x, _, dat = self._symbols
+            cs, bs = ca.SX.sym("c", self.n), ca.SX.sym("beta")
+            g = self._core.residual_function(x, dat, ca.dot(cs, x) - bs, ca.vertcat(cs, bs), "g_arc")
+            X, P = ca.MX.sym("x", self.n), ca.MX.sym("p", g.size1_in(1))
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+                    "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 100,
+                    "ipopt.hessian_approximation": "limited-memory"}
+            self._ipopt = ca.nlpsol("corrector", "ipopt", {"x": X, "p": P, "f": 0, "g": g(X, P)}, opts)
+        pv = np.concatenate([np.ravel(data), c, [beta]])
+        sol = self._ipopt(x0=x_guess, p=pv, lbg=0, ubg=0)
+        st = self._ipopt.stats()
+        xs = np.asarray(sol["x"]).ravel()
+        r = np.append(self.residual(xs, data), np.dot(c, xs) - beta)
+        res_norm = float(np.linalg.norm(r, np.inf))
+        return xs, {"iterations": int(st.get("iter_count", -1)), "residual": res_norm,
+                    "converged": bool(st.get("success", False)) and res_norm <= 10 * tol, "solver": "ipopt"}
+
+    @property
+    def condensed(self) -> CondensedSolver:
+        """The structured solver for this Jacobian's sparsity."""
+        if self._cs is None:
+            self._cs = CondensedSolver(self._N, self._m, self._n, self.fun.sparsity_out(1))
+        return self._cs
+
+    def solve_bordered(self, J: sp.csc_matrix, extra_rows: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Solve [J; extra_rows] dx = rhs by condensation (J as returned by :meth:`evaluate`,
+        ``extra_rows`` dense, one row for one free parameter: the arclength or a fixed-parameter
+        row). About 10x faster than a sparse LU of the bordered matrix at N = 80; falls back to
+        that LU if the condensation fails."""
+        try:
+            dx = self.condensed.solve(J.data, rhs, extra_rows)
+            if np.all(np.isfinite(dx)):
+                return dx
+        except (np.linalg.LinAlgError, RuntimeError, ValueError):
+            pass
+        A = sp.vstack([J, sp.csr_matrix(np.atleast_2d(extra_rows))], format="csc")
+        return spla.splu(A).solve(rhs)
+
+    def monodromy(self, J: sp.csc_matrix) -> np.ndarray:
+        """Monodromy matrix from the Jacobian J = evaluate(x, data)[1] at a converged point (the
+        condensation of :mod:`casquealer.floquet`, reusing the Jacobian of the last tangent);
+        ``FloquetResult.from_monodromy(M)`` turns it into multipliers."""
+        return self.condensed.monodromy(J.data)
+
+    def residual(self, x: np.ndarray, data=None) -> np.ndarray:
+        return self._ev(x, data)[0]
+
+    def evaluate(self, x: np.ndarray, data=None):
+        r, Jnz = self._ev(x, data)
+        return r, self._ev.csc(1, Jnz)
+
+
+# ------------------------------------------------------------------------------------------
+# public class
+# ------------------------------------------------------------------------------------------
+class Collocation:
+    """Collocation discretisation of periodic orbits of ``system`` on a mesh.
+
+    Parameters
+    ----------
+    system : System
+        The model (its parameter values are the fixed parameters).
+    ntst, ncol : int
+        Number of mesh intervals N and polynomial degree m (collocation points per interval).
+    scheme : {"gauss", "radau"}
+        Gauss-Legendre (default) or Radau IIA collocation points.
+    param : str, optional
+        Name of a free (continuation) parameter: then :attr:`x` ends with it and
+        :attr:`residual` has one equation fewer than unknowns.
+    mesh : array (N+1,), optional
+        Mesh points 0 = tau_0 < ... < tau_N = 1 (default uniform).
+
+    Notes
+    -----
+    Use with the continuation engine::
+
+        col = Collocation(model, 40, 4, param="kx")
+        prob = col.problem()     # a CasadiResidual; CasadiResidual(col.x, col.residual, col.data)
+                                 # works too but its Jacobian construction is ~100x slower
+        x0 = col.pack(orbit)                      # [Y, T, kx] from any PeriodicOrbit
+        res = continue_curve(prob, x0, col.param_index, data=col.data_value(orbit),
+                             update_data=col.update_data, weights=col.weights())
+        orbits = [col.orbit(x) for x in res.x]
+    """
+
+    def __init__(self, system: System, ntst: int = 40, ncol: int = 4, scheme: str = "gauss",
+                 param: str | None = None, mesh: Sequence[float] | None = None):
+        self.system = system
+        self.core = _core(system, ntst, ncol, scheme)
+        self.tab = self.core.tab
+        self.ntst, self.ncol, self.scheme = self.core.N, self.core.m, self.tab.scheme
+        self.mesh = _check_mesh(mesh, self.ntst)
+        self.param = param
+        self.param_k = system.param_index(param) if param is not None else None
+
+    # -- sizes and symbols ------------------------------------------------------------------
+    @property
+    def n_y(self) -> int:
+        """Number of node values N (m+1) n."""
+        return self.core.nY
+
+    @property
+    def period_index(self) -> int:
+        return self.core.nY
+
+    @property
+    def param_index(self) -> int | None:
+        """Index of the free parameter in x (the last entry), or None."""
+        return None if self.param is None else self.core.nY + 1
+
+    @property
+    def x(self) -> ca.SX:
+        """Symbolic unknowns [Y, T] or, with a free parameter, [Y, T, param]."""
+        if self.param is None:
+            return ca.vertcat(self.core.Y, self.core.T)
+        return self.core.free_symbols(self.param_k)[0]
+
+    @property
+    def data(self) -> ca.SX:
+        """Symbolic data: [Yref, p, h] (fixed parameters) or [Yref, p without param, h]."""
+        if self.param is None:
+            return ca.vertcat(self.core.Yref, *self.core.psyms, self.core.h)
+        return self.core.free_symbols(self.param_k)[1]
+
+    @property
+    def residual(self) -> ca.SX:
+        """Symbolic residual (collocation, continuity, periodicity, phase), N(m+1)n + 1 equations."""
+        return self.core.residual
+
+    def problem(self) -> CollocationProblem:
+        """The residual for :func:`~casquealer.continuation.continue_curve` (cached per system
+        structure, mesh size, scheme and free parameter)."""
+        key = ("problem", self.param_k)
+        if key not in self.core._funcs:
+            self.core._funcs[key] = CollocationProblem(self)
+        return self.core._funcs[key]
+
+    # -- numeric packing --------------------------------------------------------------------
+    def nodes_of(self, orbit: PeriodicOrbit) -> np.ndarray:
+        """Values of an orbit at this discretisation's nodes, shape (N, m+1, n)."""
+        if orbit.n_states != self.core.n:
+            raise ParameterError(f"orbit has {orbit.n_states} states, the system {self.core.n}")
+        return _nodes_on_mesh(orbit, self.mesh, self.tab)
+
+    def pack(self, orbit: PeriodicOrbit) -> np.ndarray:
+        """Numeric x for an orbit of any method (re-interpolated onto the mesh)."""
+        x = np.r_[self.nodes_of(orbit).ravel(), orbit.period]
+        if self.param is not None:
+            value = orbit.system.param(self.param) if orbit.system is not None else self.system.param(self.param)
+            x = np.r_[x, value]
+        return x
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, float, float | None]:
+        """(Y of shape (N, m+1, n), T, param value or None) from x."""
+        x = np.asarray(x, float).ravel()
+        Y = x[:self.core.nY].reshape(self.ntst, self.ncol + 1, self.core.n)
+        return Y, float(x[self.core.nY]), (float(x[-1]) if self.param is not None else None)
+
+    def data_value(self, ref: PeriodicOrbit | np.ndarray, system: System | None = None) -> np.ndarray:
+        """Numeric data for a reference orbit (a PeriodicOrbit or an x vector) and the fixed
+        parameters of ``system`` (default: this discretisation's system)."""
+        Yref = self.nodes_of(ref).ravel() if isinstance(ref, PeriodicOrbit) else np.asarray(ref, float)[:self.core.nY]
+        pv = (system or self.system).param_vector()
+        if self.param is not None:
+            pv = np.delete(pv, self.param_k)
+        return np.r_[Yref, pv, np.diff(self.mesh)]
+
+    def update_data(self, x: np.ndarray, data: Any = None) -> np.ndarray:
+        """New data after an accepted point x: the phase reference becomes x's orbit."""
+        return self.data_value(np.asarray(x))
+
+    def weights(self, param_weight: float = 1.0) -> np.ndarray:
+        """Arclength weights: node values weighted by their share of the period (so the norm
+        approximates the L2 norm of the orbit), T and the parameter by 1 (or ``param_weight``)."""
+        wn = np.diff(self.mesh)[:, None, None] * np.ones((1, self.ncol + 1, self.core.n)) / (self.ncol + 1)
+        w = np.r_[wn.ravel(), 1.0]
+        return np.r_[w, param_weight] if self.param is not None else w
+
+    def system_at(self, x: np.ndarray) -> System:
+        """The system with the free parameter set from x."""
+        if self.param is None:
+            return self.system
+        return self.system.with_params(**{self.param: float(np.asarray(x).ravel()[-1])})
+
+    def orbit(self, x: np.ndarray, info: dict | None = None) -> PeriodicOrbit:
+        """PeriodicOrbit from x (free parameter applied to the system)."""
+        Y, T, _ = self.unpack(x)
+        return _orbit_from_nodes(self.system_at(x), Y, T, self.mesh, self.tab, info or {})
+
+    # -- fixed-parameter solve -------------------------------------------------------------------
+    def solve(self, guess: PeriodicOrbit, solver: str = DEFAULT_SOLVER, tol: float = 1e-10, max_iter: int = 30,
+              reference: PeriodicOrbit | None = None, trivial_tol: float = 1e-6) -> PeriodicOrbit:
+        """Solve the collocation equations at the system's fixed parameters.
+
+        Parameters
+        ----------
+        guess : PeriodicOrbit
+            Initial orbit (any method), re-interpolated onto the mesh.
+        solver : {"newton", "ipopt"}
+        tol : float
+            Convergence tolerance on |F|_inf.
+        reference : PeriodicOrbit, optional
+            Phase reference (default: the guess).
+        trivial_tol : float
+            A solution whose largest peak-to-peak range of any state is below
+            ``trivial_tol * max(1, |mean|_inf)`` is a collapsed (equilibrium) solution and raises.
+
+        Raises
+        ------
+        ConvergenceError
+            The solver did not converge (with its reason and residual), or the solution is
+            trivial, or the period is not positive.
+        """
+        if solver not in SOLVERS:
+            raise ParameterError(f"unknown collocation solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+        Yg = self.nodes_of(guess)
+        Yref = Yg if reference is None else self.nodes_of(reference)
+        x0 = np.r_[Yg.ravel(), guess.period]
+        data = np.r_[Yref.ravel(), self.system.param_vector(), np.diff(self.mesh)]
+        if solver == "newton":
+            f, ev = self.core.fixed_function()
+            x, st = _newton_sparse(ev, x0, data, tol, max_iter, self.core.condensed(f))
+        else:
+            x, st = _ipopt(self.core, x0, data, tol, max(max_iter, 100))
+        label = f"collocation ({st['solver']}, ntst={self.ntst}, ncol={self.ncol})"
+        if not st["converged"]:
+            raise ConvergenceError(f"{label} did not converge: {st['reason']} (|F|_inf = {st['residual']:.2e} after "
+                                   f"{st['iterations']} iterations)")
+        Y, T, _ = self.unpack(x)
+        _check_solution(Y, T, label, trivial_tol)
+        st.pop("residual_history", None)
+        return _orbit_from_nodes(self.system, Y, T, self.mesh, self.tab, st)
+
+
+def _check_solution(Y: np.ndarray, T: float, label: str, trivial_tol: float) -> None:
+    if not (np.isfinite(T) and T > 0):
+        raise ConvergenceError(f"{label} converged to a non-positive period T = {T:.6g}: not a periodic orbit")
+    flat = Y.reshape(-1, Y.shape[-1])
+    spread = float(np.max(flat.max(axis=0) - flat.min(axis=0)))
+    scale = max(1.0, float(np.max(np.abs(flat.mean(axis=0)))))
+    if spread < trivial_tol * scale:
+        raise ConvergenceError(f"{label} collapsed to an equilibrium (largest peak-to-peak range {spread:.2e}): "
+                               f"trivial solution rejected; start closer to the orbit or further from the Hopf point")
+
+
+# ------------------------------------------------------------------------------------------
+# mesh adaptation
+# ------------------------------------------------------------------------------------------
+def adapt_mesh(orbit: PeriodicOrbit, ntst: int | None = None) -> np.ndarray:
+    """A new mesh that equidistributes h_i^{m+1} |y^{(m+1)}| for a collocation orbit.
+
+    The m-th derivative of the collocation polynomial on interval i is the constant
+    P_i = sum_k Y_{i,k} l_k^{(m)} / h_i^m; |y^{(m+1)}| at mesh point i+1 is estimated by
+    |P_{i+1} - P_i|_inf / ((h_i + h_{i+1}) / 2) (periodically), averaged to the intervals. The new
+    mesh points equidistribute the piecewise-constant density |y^{(m+1)}|^{1/(m+1)} (with a
+    floor of 1e-3 of its mean so that flat parts keep some points).
+    """
+    Y, mesh, tab = orbit_nodes(orbit)
+    N, m = Y.shape[0], tab.ncol
+    ntst = N if ntst is None else int(ntst)
+    h = np.diff(mesh)
+    P = np.einsum("k,ikn->in", tab.dm, Y) / h[:, None] ** m
+    jump = np.abs(np.roll(P, -1, axis=0) - P).max(axis=1) / (0.5 * (h + np.roll(h, -1)))  # at mesh point i+1
+    d = 0.5 * (jump + np.roll(jump, 1))
+    rho = d ** (1.0 / (m + 1))
+    rho = np.maximum(rho, 1e-3 * max(rho.mean(), 1e-300))
+    F = np.r_[0.0, np.cumsum(rho * h)]
+    targets = np.linspace(0.0, F[-1], ntst + 1)
+    new = np.interp(targets, F, mesh)
+    new[0], new[-1] = 0.0, 1.0
+    return new
+
+
+# ------------------------------------------------------------------------------------------
+# initial orbits
+# ------------------------------------------------------------------------------------------
+def initial_orbit_from_hopf(hp: "HopfPoint", system: System | None = None, amplitude: float = 1e-2,
+                            n: int = 64) -> PeriodicOrbit:
+    """Small-amplitude orbit of a Hopf point (the linear approximation).
+
+    y(tau) = y_eq + eps Re(v e^{2 pi i tau}), T = 2 pi / omega, with v the Hopf eigenvector
+    (displacement part of unit norm), eps = ``amplitude``.
+    """
+    system = system or hp.model
+    yeq = system.equilibrium()
+    v = np.asarray(hp.eigenvector, complex)
+    tau = np.linspace(0.0, 1.0, n + 1)
+    y = yeq[None, :] + amplitude * np.real(v[None, :] * np.exp(2j * np.pi * tau)[:, None])
+    phi = lambda s: yeq[None, :] + amplitude * np.real(v[None, :] * np.exp(2j * np.pi * np.asarray(s))[:, None])
+    return PeriodicOrbit(system, tau, y, 2 * np.pi / hp.omega, "hopf", {"amplitude": amplitude}, interpolant=phi)
+
+
+def _from_hopf(system: System, hp, ntst: int, ncol: int, scheme: str, mesh, solver: str, tol: float,
+               max_iter: int, amplitude: float | None, target: float | None, trivial_tol: float) -> PeriodicOrbit:
+    """Orbit near a Hopf point.
+
+    With a target parameter value: amplitude-constrained solves (parameter free) at growing
+    amplitudes eps, using p - p_H ~ c eps^2 (secant in eps^2) until the parameter reaches the
+    target, then a fixed-parameter solve. Without one: the orbit of amplitude ``amplitude`` on
+    the Hopf branch (its parameter is part of the solution).
+    """
+    k = system.param_index(hp.param)
+    base = system.with_params(**{hp.param: hp.value})
+    col = Collocation(base, ntst, ncol, scheme, param=hp.param, mesh=mesh)
+    tab, core = col.tab, col.core
+    yeq = base.equilibrium()
+    v = np.asarray(hp.eigenvector, complex)
+    tn = node_times(col.mesh, tab)
+    phi = np.real(v[None, None, :] * np.exp(2j * np.pi * tn)[:, :, None])  # (N, m+1, n)
+    Phi = phi[:, 1:, :].ravel()
+    scale = max(1.0, float(np.max(np.abs(yeq))))
+    f_amp, ev = core.amp_function(k)
+    cs = core.condensed(f_amp)
+    h = np.diff(col.mesh)
+    pv_other = np.delete(base.param_vector(), k)
+    history = []
+
+    def amp_solve(eps, x_start):
+        Yref = x_start[:core.nY]
+        data = np.r_[Yref, pv_other, h, Phi, yeq, eps]
+        # the nonlinear terms, which decide the parameter, are O(eps^3): the tolerance must be below them
+        x, st = _newton_sparse(ev, x_start, data, min(tol, 1e-6 * eps ** 3), max_iter, cs)
+        if not st["converged"]:
+            raise ConvergenceError(f"collocation from the Hopf point {hp.param} = {hp.value:.8g}: amplitude-"
+                                   f"constrained solve at eps = {eps:.3g} did not converge: {st['reason']} "
+                                   f"(|F|_inf = {st['residual']:.2e})")
+        history.append((eps, float(x[-1]), st["iterations"]))
+        return x, st
+
+    def start_x(eps):
+        Y0 = yeq[None, None, :] + eps * phi
+        return np.r_[Y0.ravel(), 2 * np.pi / hp.omega, hp.value]
+
+    if target is None:
+        eps = (1e-2 * scale) if amplitude is None else float(amplitude)
+        x, st = amp_solve(eps, start_x(eps))
+        Y, T, pval = col.unpack(x)
+        label = f"collocation from the Hopf point {hp.param} = {hp.value:.8g}"
+        _check_solution(Y, T, label, trivial_tol)
+        st.pop("residual_history", None)
+        st.update(start="hopf", amplitude_constraint=eps)
+        return _orbit_from_nodes(base.with_params(**{hp.param: pval}), Y, T, col.mesh, tab, st)
+
+    dp_target = target - hp.value
+    if amplitude is not None:
+        guess = initial_orbit_from_hopf(hp, system, float(amplitude))
+        return Collocation(system, ntst, ncol, scheme, mesh=mesh).solve(guess, solver, tol, max_iter,
+                                                                       trivial_tol=trivial_tol)
+    # secant in u = eps^2 on g(u) = p(u) - target, from (0, p_H)
+    eps = 1e-2 * scale
+    x, _ = amp_solve(eps, start_x(eps))
+    u_a, g_a = 0.0, -dp_target
+    u_b, g_b = eps ** 2, x[-1] - target
+    c = (x[-1] - hp.value) / eps ** 2
+    if c == 0 or np.sign(c) != np.sign(dp_target):
+        side = "below" if c < 0 else "above"
+        raise ConvergenceError(
+            f"no small-amplitude orbit at {hp.param} = {target:.8g}: the periodic branch leaves the Hopf point "
+            f"{hp.param} = {hp.value:.8g} towards values {side} it (p - p_H ~ {c:.3g} eps^2); start from a "
+            f"parameter on the other side, or give amplitude=, or use continuation")
+    for _ in range(40):
+        if abs(g_b) <= 1e-3 * abs(dp_target):
+            break
+        u_new = u_b - g_b * (u_b - u_a) / (g_b - g_a) if g_b != g_a else 2 * u_b
+        u_new = min(max(u_new, 0.25 * u_b), 16.0 * u_b)  # eps grows at most 4x per step
+        eps = math.sqrt(u_new)
+        x, _ = amp_solve(eps, x)
+        u_a, g_a, u_b, g_b = u_b, g_b, u_new, x[-1] - target
+    else:
+        raise ConvergenceError(f"collocation from the Hopf point {hp.param} = {hp.value:.8g}: the branch did not reach "
+                               f"{hp.param} = {target:.8g} (last {x[-1]:.8g} at amplitude {eps:.3g}; it may fold)")
+    Y, T, pval = col.unpack(x)
+    guess = _orbit_from_nodes(base.with_params(**{hp.param: pval}), Y, T, col.mesh, tab, {})
+    orbit = Collocation(system, ntst, ncol, scheme, mesh=mesh).solve(guess, solver, tol, max_iter,
+                                                                   trivial_tol=trivial_tol)
+    orbit.info.update(start="hopf", hopf_steps=history)
+    return orbit
+
+
+def _resolve_system(model_or_system, guess, params) -> System:
+    from .linear import HopfPoint
+
+    base = model_or_system
+    if base is None:
+        if isinstance(guess, HopfPoint):
+            base = guess.model
+        elif isinstance(guess, PeriodicOrbit) and guess.system is not None:
+            base = guess.system
+        else:
+            raise ParameterError("periodic_orbit needs a model unless the guess is a HopfPoint or carries one")
+    if not isinstance(base, System):
+        raise ParameterError(f"expected a System (model), got {type(base).__name__}")
+    return base.with_params(**params) if params else base
+
+
+def periodic_orbit(model_or_system: System | None, guess, method: str = "collocation", ntst: int = 40,
+                   ncol: int = 4, solver: str = DEFAULT_SOLVER, *, scheme: str = "gauss",
+                   mesh: Sequence[float] | None = None, adapt: int = 0, amplitude: float | None = None,
+                   tol: float = 1e-10, max_iter: int = 30, trivial_tol: float = 1e-6,
+                   **params: float) -> PeriodicOrbit:
+    """One periodic orbit of a model at fixed parameters (no continuation).
+
+    Solves dy/dtau = T f(y, p), y(1) = y(0), int <y, y_ref'> dtau = 0 by orthogonal collocation
+    (see the module docstring), or finds it by time integration.
+
+    Parameters
+    ----------
+    model_or_system : System or None
+        The model (None: take it from the guess).
+    guess : HopfPoint, PeriodicOrbit, (t, Y) tuple, or state vector
+        * HopfPoint: the small-amplitude orbit y_eq + eps Re(v e^{2 pi i tau}), T = 2 pi / omega.
+          If ``params`` sets the Hopf parameter, eps is found from amplitude-constrained solves
+          (p - p_H ~ c eps^2) so that the orbit lands on that value; with ``amplitude=`` given,
+          that eps is used directly. If the Hopf parameter is not set, the orbit of amplitude
+          ``amplitude`` (default 1e-2) on the Hopf branch is returned, with the parameter value
+          it has there.
+        * PeriodicOrbit (collocation, HB, simulation): re-interpolated onto the mesh.
+        * (t, Y): a simulated steady state covering at least one period; the period is
+          estimated from Poincare-section crossings.
+        * a state vector (``method="simulation"`` only): initial condition.
+    method : {"collocation", "simulation"}
+        ``"simulation"`` integrates to the periodic steady state (:func:`casquealer.simulate.steady_state_orbit`).
+    ntst, ncol : int
+        Mesh intervals and collocation degree.
+    solver : {"newton", "ipopt"}
+    scheme : {"gauss", "radau"}
+    mesh : array, optional
+        Non-uniform mesh (ntst + 1 points from 0 to 1).
+    adapt : int
+        Number of mesh-adaptation passes after the first solve.
+    amplitude : float, optional
+        Amplitude eps for a HopfPoint guess.
+    tol, max_iter : float, int
+        Newton/IPOPT tolerance on |F|_inf and iteration limit.
+    trivial_tol : float
+        Threshold for rejecting a collapsed (equilibrium) solution.
+    **params : float
+        Parameter overrides for the model.
+
+    Returns
+    -------
+    PeriodicOrbit
+        ``method="collocation"``; ``info`` has the solver statistics, residual, mesh.
+
+    Raises
+    ------
+    ConvergenceError
+        Non-convergence, a trivial solution, or no orbit on the requested side of a Hopf point.
+    """
+    from .linear import HopfPoint
+
+    if method == "simulation":
+        from .simulate import steady_state_orbit
+
+        system = _resolve_system(model_or_system, guess, params)
+        if isinstance(guess, HopfPoint):
+            y0 = initial_orbit_from_hopf(guess, system, amplitude or 1e-2)(0.0)
+        elif isinstance(guess, PeriodicOrbit):
+            y0 = guess(0.0)
+        elif isinstance(guess, tuple):
+            y0 = np.asarray(guess[1])[-1]
+        else:
+            y0 = np.asarray(guess, float)
+        return steady_state_orbit(system, y0)
+    if method != "collocation":
+        raise ParameterError(f"unknown method {method!r} for periodic_orbit; use 'collocation' or 'simulation'")
+
+    system = _resolve_system(model_or_system, guess, params)
+    t0 = time.perf_counter()
+    if isinstance(guess, HopfPoint):
+        if guess.param not in system.param_names:
+            raise ParameterError(f"Hopf parameter {guess.param!r} is not a parameter of {system.describe()}")
+        hp_model = guess.model
+        if list(getattr(hp_model, "param_names", [])) == list(system.param_names):
+            for name in system.param_names:
+                a, b = hp_model.param(name), system.param(name)
+                if name != guess.param and abs(a - b) > 1e-12 * (1.0 + abs(a)):
+                    raise ParameterError(f"the Hopf point was computed with {name} = {a:g}, the model has {name} = {b:g}; "
+                                         f"compute the Hopf point for this model")
+        target = params.get(guess.param)
+        if target is None:
+            system = system.with_params(**{guess.param: guess.value})
+        orbit = _from_hopf(system, guess, ntst, ncol, scheme, mesh, solver, tol, max_iter, amplitude,
+                           None if target is None else float(target), trivial_tol)
+        system = orbit.system
+    else:
+        if isinstance(guess, PeriodicOrbit):
+            start = guess
+        elif isinstance(guess, tuple) and len(guess) == 2:
+            from .simulate import orbit_from_samples
+
+            start = orbit_from_samples(system, guess[0], guess[1])
+        else:
+            raise ParameterError("guess must be a HopfPoint, a PeriodicOrbit or a (t, Y) tuple for collocation")
+        if start.n_states != system.n_states:
+            raise ParameterError(f"guess has {start.n_states} states, the system {system.n_states}")
+        orbit = Collocation(system, ntst, ncol, scheme, mesh=mesh).solve(start, solver, tol, max_iter,
+                                                                        trivial_tol=trivial_tol)
+    for _ in range(int(adapt)):
+        new_mesh = adapt_mesh(orbit)
+        info = orbit.info
+        orbit = Collocation(system, ntst, ncol, scheme, mesh=new_mesh).solve(orbit, solver, tol, max_iter,
+                                                                            trivial_tol=trivial_tol)
+        orbit.info.update({k: v for k, v in info.items() if k in ("start", "hopf_steps")})
+        orbit.info["adapted"] = orbit.info.get("adapted", 0) + 1
+    orbit.info["adapted"] = int(adapt)
+    orbit.info["total_time"] = time.perf_counter() - t0
+    return orbit
+
+
+# ------------------------------------------------------------------------------------------
+# measurement of the solvers (module docstring table)
+# ------------------------------------------------------------------------------------------
+def benchmark_solvers(repeats: int = 5, sizes: Sequence[tuple[int, int]] = ((40, 4), (80, 4))) -> list[dict]:
+    """Time Newton and IPOPT on Van der Pol and the polynomial brake model.
+
+    Each solve starts from the converged orbit with its period perturbed by 1% and its states
+    scaled by 1.02 (a continuation-corrector-like start); median wall time of ``repeats``.
+    """
+    from .brake import BrakeModel
+    from .vanderpol import VanDerPol
+    from .simulate import steady_state_orbit
+
+    rows = []
+    cases = [("vanderpol", VanDerPol(), np.array([2.0, 0.0])),
+             ("brake-poly kx=20", BrakeModel.paper("polynomial", kx=20.0), np.array([0.5, -3.0, 0.0, 0.0, 0.0, 0.0]))]
+    for name, system, y0 in cases:
+        sim = steady_state_orbit(system, y0)
+        for N, m in sizes:
+            ref = periodic_orbit(system, sim, ntst=N, ncol=m)
+            pert = PeriodicOrbit(system, ref.t, 1.02 * ref.y, 1.01 * ref.period, "perturbed", dict(ref.info))
+            col = Collocation(system, N, m)
+            for solver in SOLVERS:
+                t0 = time.perf_counter()
+                col.solve(pert, solver, reference=ref)  # warm up (function/IPOPT construction)
+                first = time.perf_counter() - t0
+                times, totals, its = [], [], []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    o = col.solve(pert, solver, reference=ref)
+                    totals.append(time.perf_counter() - t0)
+                    times.append(o.info["time"])
+                    its.append(o.info["iterations"])
+                rows.append({"system": name, "ntst": N, "ncol": m, "solver": solver,
+                             "time_ms": 1e3 * float(np.median(times)), "total_ms": 1e3 * float(np.median(totals)),
+                             "first_ms": 1e3 * first, "iterations": int(np.median(its)), "period": o.period,
+                             "period_error": abs(o.period - ref.period)})
+    return rows
+
+
+if __name__ == "__main__":  # pragma: no cover
+    for row in benchmark_solvers():
+        print(f"{row['system']:>18}  N={row['ntst']:3d} m={row['ncol']}  {row['solver']:>6}: "
+              f"{row['time_ms']:8.2f} ms solver ({row['total_ms']:7.2f} ms with interpolation of the guess; first "
+              f"call {row['first_ms']:7.0f} ms)  {row['iterations']:2d} it  "
+              f"T={row['period']:.10f}")
