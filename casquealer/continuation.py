@@ -66,6 +66,11 @@ class CasadiResidual:
         self._symbols = (x, residual, data)
         self._ipopt = None
 
+    def solve_bordered(self, J, extra_rows: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Solve [J; extra_rows] dx = rhs (one dense extra row). Discretisations with structure
+        (collocation) override this with a faster solver."""
+        return _solve(_append_row(J, np.ravel(extra_rows)), rhs)
+
     def ipopt_correct(self, x_guess: np.ndarray, data, c: np.ndarray, beta: float, tol: float):
         """Solve [F(x, data); c . x - beta] = 0 with IPOPT (feasibility problem, zero objective)."""
         if self._ipopt is None:
@@ -124,8 +129,10 @@ def _append_row(J, row):
 
 
 def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, tol: float = 1e-10,
-           max_iter: int = 20, step_tol: float = 1e-12) -> tuple[np.ndarray, dict]:
-    """Newton's method on a square system; ``fun(x) -> (r, J)``. Returns (x, stats).
+           max_iter: int = 20, step_tol: float = 1e-12,
+           solve: Callable[[Any, np.ndarray], np.ndarray] | None = None) -> tuple[np.ndarray, dict]:
+    """Newton's method on a square system; ``fun(x) -> (r, J)``, ``solve(J, b)`` the linear
+    solver (default: dense or sparse LU of J). Returns (x, stats).
 
     Converged when |r|_inf <= tol or the update is below ``step_tol`` relative to |x|
     (with a residual that is no worse than 1e3 tol). Raises nothing: ``stats["converged"]``
@@ -138,7 +145,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
     it = 0
     while not converged and it < max_iter and np.isfinite(norms[-1]):
         try:
-            dx = _solve(J, -r)
+            dx = (solve or _solve)(J, -r)
         except (np.linalg.LinAlgError, RuntimeError):
             break
         x = x + dx
@@ -149,7 +156,8 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
         converged = norms[-1] <= tol or (small_step and norms[-1] <= 1e3 * tol)
         if it >= 3 and norms[-1] > 1e2 * norms[0]:
             break  # diverging
-    return x, {"iterations": it, "residual": norms[-1], "converged": bool(converged), "residual_history": norms}
+    return x, {"iterations": it, "residual": norms[-1], "converged": bool(converged), "residual_history": norms,
+               "_jacobian": J}
 
 
 @dataclass
@@ -271,16 +279,15 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _null_tangent(J, t_prev, w):
+def _null_tangent(J, t_prev, w, problem: CasadiResidual | None = None):
     """Unit tangent: solve [J; t_prev^T W] t = [0; 1], normalise in the weighted norm."""
-    A = _append_row(J, t_prev * w)
-    rhs = np.zeros(A.shape[0])
+    rhs = np.zeros(J.shape[0] + 1)
     rhs[-1] = 1.0
-    t = _solve(A, rhs)
+    t = problem.solve_bordered(J, t_prev * w, rhs) if problem is not None else _solve(_append_row(J, t_prev * w), rhs)
     return t / math.sqrt(np.dot(t * w, t))
 
 
-def initial_tangent(J, param_index: int, direction: float, w) -> np.ndarray:
+def initial_tangent(J, param_index: int, direction: float, w, problem: CasadiResidual | None = None) -> np.ndarray:
     """Tangent at a start point: the null vector of J with parameter component of sign ``direction``.
 
     Uses the unit vector of the parameter as the bordering row; if that is singular (the start
@@ -290,7 +297,7 @@ def initial_tangent(J, param_index: int, direction: float, w) -> np.ndarray:
     e = np.zeros(n)
     e[param_index] = 1.0
     try:
-        t = _null_tangent(J, e / np.maximum(w, 1e-300), w)
+        t = _null_tangent(J, e / np.maximum(w, 1e-300), w, problem)
         if not np.all(np.isfinite(t)):
             raise np.linalg.LinAlgError
     except (np.linalg.LinAlgError, RuntimeError):
@@ -310,9 +317,10 @@ def _correct(problem: CasadiResidual, data, x_guess: np.ndarray, c: np.ndarray, 
 
     def system(xx):
         r, J = problem.evaluate(xx, data)
-        return np.append(r, np.dot(c, xx) - beta), _append_row(J, c)
+        return np.append(r, np.dot(c, xx) - beta), J
 
-    return newton(system, x_guess, tol=opt.newton_tol, max_iter=max_iter or opt.newton_max_iter)
+    return newton(system, x_guess, tol=opt.newton_tol, max_iter=max_iter or opt.newton_max_iter,
+                  solve=lambda J, b: problem.solve_bordered(J, c, b))
 
 
 def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *, direction: float = 1.0,
@@ -320,7 +328,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
                    weights: np.ndarray | None = None, data: Any = None,
                    update_data: Callable[[np.ndarray], Any] | None = None,
                    monitor: Callable[[np.ndarray, int], str | None] | None = None,
-                   start_index: int | None = None,
+                   start_index: int | None = None, start_row: np.ndarray | None = None,
                    start_check: Callable[[np.ndarray], str | None] | None = None) -> ContinuationResult:
     """Continue the curve F(x) = 0 from ``x0`` (an approximate solution, corrected first).
 
@@ -347,6 +355,10 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     start_index : int, optional
         Component held fixed while the start point is corrected and whose sign orients the
         first tangent (default ``param_index``; an amplitude when starting at a Hopf point).
+    start_row : ndarray, optional
+        A linear functional c held fixed (c . x = c . x0) while the start is corrected, and
+        whose growth orients the first tangent; generalises ``start_index`` (e.g. the
+        projection of an orbit on the start orbit, an amplitude measure).
     start_check : callable, optional
         ``start_check(x) -> reason or None`` on the corrected start; a reason raises
         :class:`~casquealer.errors.ConvergenceError` (e.g. the start collapsed to a trivial solution).
@@ -364,9 +376,14 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
 
     e_p = np.zeros(n)
     e_p[param_index] = 1.0
-    e_0 = np.zeros(n)
-    e_0[i0] = 1.0
-    x, st = _correct(problem, data, np.asarray(x0, float), e_0, float(x0[i0]), opt, 4 * opt.newton_max_iter)
+    if start_row is None:
+        e_0 = np.zeros(n)
+        e_0[i0] = 1.0
+    else:
+        e_0 = np.asarray(start_row, float)
+    x0 = np.asarray(x0, float)
+    x, st = _correct(problem, data, x0, e_0, float(np.dot(e_0, x0)), opt, 4 * opt.newton_max_iter)
+    st.pop("_jacobian", None)
     if not st["converged"]:
         raise ConvergenceError(
             f"{opt.label}: the start point did not converge (|F| = {st['residual']:.2e} after {st['iterations']} "
@@ -376,10 +393,15 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         if reason:
             raise ConvergenceError(f"{opt.label}: {reason}")
     r, J = problem.evaluate(x, data)
-    if tangent is None:
-        t = initial_tangent(J, i0, direction, w)
+    if tangent is None and start_row is not None:
+        rhs = np.zeros(n)
+        rhs[-1] = 1.0
+        t = problem.solve_bordered(J, e_0, rhs)  # the tangent along which c . x grows
+        t = t / math.sqrt(np.dot(t * w, t)) * (1 if direction >= 0 else -1)
+    elif tangent is None:
+        t = initial_tangent(J, i0, direction, w, problem)
     else:
-        t = _null_tangent(J, np.asarray(tangent, float), w)
+        t = _null_tangent(J, np.asarray(tangent, float), w, problem)
         if np.dot(t, tangent) < 0:
             t = -t
     if update_data is not None:
@@ -406,10 +428,12 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
             c = t_k * w
             x_new, st = _correct(problem, data, x_pred, c, float(np.dot(c, x_pred)), opt)
         ok = st["converged"]
+        J = st.pop("_jacobian", None)
         if ok:
-            _, J = problem.evaluate(x_new, data)
+            if J is None:  # IPOPT corrector: evaluate the Jacobian at the new point
+                _, J = problem.evaluate(x_new, data)
             try:
-                t_new = _null_tangent(J, t_k, w)
+                t_new = _null_tangent(J, t_k, w, problem)
             except (np.linalg.LinAlgError, RuntimeError):
                 ok = False
         if ok and not natural:
@@ -457,7 +481,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
                 if xb is not None:
                     _, Jb = problem.evaluate(xb, data)
                     X.append(xb)
-                    T.append(_null_tangent(Jb, t_k, w))
+                    T.append(_null_tangent(Jb, t_k, w, problem))
                     stats.append(dict(stb, ds=ds, time=time.perf_counter() - t0))
                     datas.append(data)
                     special.append(SpecialPoint("bound", float(edge), len(X) - 1, xb))
@@ -491,10 +515,12 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
 def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):
     c = t_base * w
     x, st = _correct(problem, data, x_base + s * t_base, c, float(np.dot(c, x_base)) + s, opt)
+    J = st.pop("_jacobian", None)
     if not st["converged"]:
         return None, None
-    _, J = problem.evaluate(x, data)
-    return x, _null_tangent(J, t_base, w)
+    if J is None:
+        _, J = problem.evaluate(x, data)
+    return x, _null_tangent(J, t_base, w, problem)
 
 
 def _locate_fold(problem, data, x0, t0, x1, t1, ip, w, opt, max_iter: int = 30):
@@ -528,4 +554,5 @@ def _solve_at_param(problem, data, x0, x1, ip, value, opt):
     e = np.zeros(len(x0))
     e[ip] = 1.0
     x, st = _correct(problem, data, x0 + lam * (x1 - x0), e, value, opt)
+    st.pop("_jacobian", None)
     return (x, st) if st["converged"] else (None, st)

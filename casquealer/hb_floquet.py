@@ -49,7 +49,10 @@ class HBFloquet:
     trivial_error : float
         |mu_trivial - 1| of the monodromy multipliers (HB truncation indicator).
     stable : bool
-        From the monodromy multipliers: every nontrivial |mu| < 1.
+        From the monodromy multipliers (:class:`~casquealer.floquet.FloquetResult` rules: every
+        nontrivial |mu| < 1 - tol, tol = 10 |mu_trivial - 1| + 1e-9).
+    result : FloquetResult
+        The monodromy multipliers with the stable / unstable / marginal verdict.
     agree : bool
         The largest nontrivial |mu| of both methods agree within ``tol`` and give the same verdict.
     """
@@ -59,6 +62,7 @@ class HBFloquet:
     trivial_error: float
     stable: bool
     agree: bool
+    result: "FloquetResult" = field(repr=False, default=None)
     info: dict = field(default_factory=dict)
 
     @property
@@ -212,18 +216,20 @@ def hb_floquet(hb: HarmonicBalance, coeffs: np.ndarray, omega: float, model: Mec
 
     ``model`` is the model at the point's parameters (default ``hb.model``). Stability is taken
     from the monodromy multipliers: every multiplier but the one closest to 1 inside the unit
-    circle. ``info["uncertain"]`` flags a verdict that the HB truncation error (the trivial
-    multiplier's distance from 1) could overturn.
+    circle by a margin tied to the trivial multiplier's error (the HB truncation indicator);
+    ``info["uncertain"]`` flags a point inside that margin (marginal: undecidable at this
+    accuracy, add harmonics).
     """
     model = model or hb.model
     T = 2 * np.pi / omega
+    from .floquet import FloquetResult
+
     Phi = monodromy_along_hb_orbit(hb, coeffs, omega, model)
-    mono = _sorted(np.linalg.eigvals(Phi))
+    res = FloquetResult.from_monodromy(Phi, "monodromy along the HB orbit")
+    mono = res.multipliers
     hill = _sorted(np.exp(hill_exponents(hb, coeffs, omega, model) * T))
     triv = float(abs(mono[_trivial_index(mono)] - 1.0))
     a_m, a_h = _max_nontrivial(mono), _max_nontrivial(hill)
-    stable = a_m < 1.0
     agree = abs(a_m - a_h) <= tol * max(1.0, a_m) and (a_h < 1.0) == (a_m < 1.0)
-    return HBFloquet(mono, hill, triv, bool(stable), bool(agree),
-                     {"max_nontrivial_monodromy": a_m, "max_nontrivial_hill": a_h,
-                      "uncertain": bool(abs(a_m - 1.0) < triv)})
+    return HBFloquet(mono, hill, triv, res.stable, bool(agree), res,
+                     {"max_nontrivial_monodromy": a_m, "max_nontrivial_hill": a_h, "uncertain": res.marginal})

@@ -1,14 +1,24 @@
 """Branches of periodic solutions: the front doors over the continuation engine.
 
-:func:`continue_hb` (harmonic balance) discretises the periodic orbit, picks the start (a Hopf
-point, a simulated or previously computed orbit), and hands the residual to
-:func:`casquealer.continuation.continue_curve`; the result is a :class:`~casquealer.branch.Branch`.
+:func:`continue_hb` (harmonic balance) and :func:`continue_collocation` (orthogonal
+collocation) discretise the periodic orbit, pick the start (a Hopf point, a simulated or
+previously computed orbit), hand the residual to :func:`casquealer.continuation.continue_curve`
+and return a :class:`~casquealer.branch.Branch` with the same amplitude measures (computed by
+:func:`signal_measures` from uniform samples of the orbit), the joint strain u_HB, and
+Floquet multipliers at every point.
+
+Starting at a Hopf point: the trivial solution q = 0 solves both discretisations for every
+parameter, and near the Hopf point the periodic branch is nearly vertical (p - p_H ~ c eps^2).
+The first point is therefore corrected with an *amplitude* fixed (HB: the cosine coefficient
+of the phase DOF; collocation: the projection of the orbit on the start orbit) and the
+parameter free; pseudo-arclength then moves along the nontrivial branch. A branch that comes
+back to the equilibrium is stopped there and the Hopf point it meets is located.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -18,8 +28,37 @@ from .errors import CasquealerError, ParameterError
 from .hb import HarmonicBalance
 from .linear import HopfPoint
 from .mechanical import MechanicalModel
+from .system import System
 
-__all__ = ["continue_hb"]
+__all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures"]
+
+N_MEASURE = 512  # uniform samples per period for the amplitude measures
+
+
+# -- shared pieces ---------------------------------------------------------------------------------
+def signal_measures(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Amplitude measures from uniform samples q (n, n_dof) of one period.
+
+    Returns (first-harmonic amplitude per DOF, half peak-to-peak per DOF, u_HB), where the
+    first harmonic is 2|DFT_1|/n (exact for trigonometric polynomials of degree < n/2), the
+    peaks are refined by a parabola through the largest sample and its neighbours, and
+    u_HB = |a . q_1| / ||q_1|| (paper eq. 6) with q_1 the complex first-harmonic amplitudes
+    (NaN without joint direction ``a`` or for a zero orbit).
+    """
+    n = q.shape[0]
+    Q1 = 2.0 * np.fft.rfft(q, axis=0)[1] / n
+    first = np.abs(Q1)
+
+    def extreme(col, sign):
+        k = int(np.argmax(sign * col))
+        y0, y1, y2 = col[(k - 1) % n], col[k], col[(k + 1) % n]
+        den = y0 - 2 * y1 + y2
+        return y1 - 0.125 * (y2 - y0) ** 2 / den if den != 0 else y1
+
+    peak = np.array([0.5 * (extreme(q[:, j], +1) - extreme(q[:, j], -1)) for j in range(q.shape[1])])
+    nrm = np.linalg.norm(Q1)
+    strain = float(abs(a @ Q1) / nrm) if (a is not None and nrm > 0) else float("nan")
+    return first, peak, strain
 
 
 def _check_bounds(param: str, bounds):
@@ -31,28 +70,22 @@ def _check_bounds(param: str, bounds):
     return lo, hi
 
 
-def _options(param, bounds, ds, ds_max, max_steps, method, solver, progress, label, tol):
-    return ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-7, max_steps=max_steps, bounds=bounds,
-                               newton_tol=tol, method=method, solver=solver, progress=progress,
-                               label=label, close_tol=1e-4)
-
-
-def _param_weights(n_x: int, bounds, base_model, param) -> np.ndarray:
-    """Arclength weights: unknowns in their units, the parameter scaled so that its whole range
-    counts as an arclength of 10 (so step lengths mean the same for mu and for kx)."""
-    w = np.ones(n_x)
-    width = (bounds[1] - bounds[0]) if bounds else max(1.0, abs(base_model.param(param)))
-    w[-1] = (10.0 / width) ** 2
-    return w
+def _param_weight(bounds, base: System, param: str) -> float:
+    """Arclength weight of the parameter: its whole range counts as an arclength of 10, so that
+    step lengths mean the same for mu and for kx."""
+    width = (bounds[1] - bounds[0]) if bounds else max(1.0, abs(base.param(param)))
+    return (10.0 / width) ** 2
 
 
 def _orbit_samples(start: Any, n: int):
-    """(q samples (n, n_dof), omega) from an orbit-like start: a PeriodicOrbit or (t, Y) of one period."""
+    """(samples (n, n_states or n_dof), omega) from an orbit-like start: a PeriodicOrbit or (t, Y)."""
     if hasattr(start, "sample") and hasattr(start, "period"):
         _, Y = start.sample(n)
         return Y, 2 * np.pi / start.period
     if isinstance(start, tuple) and len(start) == 2:
         t, Y = (np.asarray(v, float) for v in start)
+        if Y.ndim == 1:
+            Y = Y[:, None]
         T = t[-1] - t[0]
         if T <= 0:
             raise CasquealerError("a (t, Y) start must cover one period with increasing t")
@@ -63,6 +96,180 @@ def _orbit_samples(start: Any, n: int):
                           f"or a (t, Y) tuple of one period")
 
 
+def _base_model(model: System, start: Any) -> System:
+    if isinstance(start, HopfPoint):
+        return model.with_params(**start.model.params)
+    system = getattr(start, "system", None)
+    if isinstance(system, System) and system.param_names == model.param_names:
+        return model.with_params(**system.params)
+    return model
+
+
+def _run(problem, x0, n_x, param_index, opt, weights, data, update_data, monitor, start_row, start_check,
+         from_hopf, direction):
+    """One continuation from a Hopf point (amplitude-fixed start, growing), or one/two from an orbit."""
+    if direction not in (+1, -1, "both"):
+        raise ParameterError(f"direction must be +1, -1 or 'both', got {direction!r}")
+    if from_hopf:
+        return [continue_curve(problem, x0, param_index, direction=+1, options=opt, weights=weights, data=data,
+                               update_data=update_data, monitor=monitor(), start_row=start_row,
+                               start_check=start_check)]
+    runs = []
+    for d in ((+1, -1) if direction == "both" else (direction,)):
+        runs.append(continue_curve(problem, x0, param_index, direction=d, options=opt, weights=weights, data=data,
+                                   update_data=update_data, monitor=monitor(), start_check=start_check))
+        if runs[-1].closed:
+            break
+    return runs
+
+
+def _merge(runs):
+    """Points, stats, data and special points of one or two runs (the second reversed in front)."""
+    if len(runs) == 2:
+        a, b = runs[1], runs[0]
+        X = np.vstack([a.x[::-1], b.x[1:]])
+        stats = a.stats[::-1] + b.stats[1:]
+        datas = a.data[::-1] + b.data[1:]
+        off = len(a.x) - 1
+        special = [BranchPoint(s.kind, s.value, max(off - s.index - 1, 0) if s.kind == "fold" else off - s.index, s.x,
+                               s.info) for s in a.special]
+        special += [BranchPoint(s.kind, s.value, s.index + off, s.x, s.info) for s in b.special]
+        stop = f"{a.stop_reason} / {b.stop_reason}"
+    else:
+        r = runs[0]
+        X, stats, datas = r.x, r.stats, r.data
+        special = [BranchPoint(s.kind, s.value, s.index, s.x, s.info) for s in r.special]
+        stop = r.stop_reason
+    return X, list(stats), list(datas), special, stop, any(r.closed for r in runs)
+
+
+def _criticality(base: System, param: str, p_h: float, params: np.ndarray) -> str:
+    """Super- or subcritical from the side of the Hopf point the branch grows into: a branch on
+    the side where the equilibrium is unstable is supercritical (generic Hopf bifurcation)."""
+    from .linear import eigenvalues
+
+    off = params - p_h
+    moved = np.nonzero(np.abs(off) > 1e-7 * max(1.0, abs(p_h)))[0]
+    if len(moved) == 0:
+        return "degenerate"
+    probe = p_h + np.sign(off[moved[0]]) * 1e-4 * max(1.0, abs(p_h))
+    return "supercritical" if eigenvalues(base, **{param: probe}).real.max() > 0 else "subcritical"
+
+
+def _end_hopf_point(base, param, p_prev, p_end, omega_est):
+    """The Hopf point where a branch met the equilibrium, located on the equilibrium by
+    :func:`~casquealer.linear.hopf_points` in a small bracket around the branch's last step."""
+    from .linear import hopf_points
+
+    half = max(abs(p_end - p_prev), 1e-6 * max(1.0, abs(p_end)))
+    mid = 0.5 * (p_prev + p_end)
+    hps = hopf_points(base, param, (mid - 2 * half, mid + 2 * half), n=21)
+    if hps:
+        hp = min(hps, key=lambda h: abs(h.value - mid))
+        return hp.value, hp.omega
+    return mid, omega_est
+
+
+def _assemble(method: str, param: str, base: System, X, stats, datas, special, stop, closed, measure,
+              omega_of, meta_extra: dict, from_hopf: bool, start, returned: bool, at_equilibrium) -> Branch:
+    """Branch from the merged continuation output; ``measure(x) -> (first, peak, strain)``;
+    ``at_equilibrium(x, value, omega)`` writes the unknowns of the equilibrium at a Hopf point."""
+    X = np.array(X, float)
+    if returned:  # the last point is (next to, or just past) the equilibrium: the Hopf point it meets
+        value, om = _end_hopf_point(base, param, X[-2, -1], X[-1, -1], omega_of(X[-1]))
+        X[-1] = at_equilibrium(X[-1], value, om)
+        special.append(BranchPoint("hopf", float(value), len(X) - 1, X[-1],
+                                   {"omega": float(om), "note": "branch ends on the equilibrium"}))
+        stats[-1] = dict(stats[-1], note="replaced by the Hopf point on the equilibrium")
+    params = X[:, -1].copy()
+    omega = np.array([omega_of(x) for x in X])
+    if from_hopf:
+        p_h = float(start.value if start.param == param else base.param(param))
+        special.insert(0, BranchPoint("hopf", p_h, 0, X[0], {"omega": float(start.omega),
+                                                            "criticality": _criticality(base, param, p_h, params),
+                                                            "note": "branch starts at this Hopf point"}))
+    dofs = list(getattr(base, "dof_names", base.state_names))
+    amps = {"first": {d: np.empty(len(X)) for d in dofs}, "peak": {d: np.empty(len(X)) for d in dofs}}
+    strain = np.empty(len(X))
+    for i, x in enumerate(X):
+        f, pk, strain[i] = measure(x)
+        for j, d in enumerate(dofs):
+            amps["first"][d][i], amps["peak"][d][i] = f[j], pk[j]
+    for s in special:
+        f, pk, _ = measure(s.x)
+        s.info["amplitudes"] = {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}
+        if s.kind == "hopf":
+            s.info["amplitudes"] = {k: {d: 0.0 for d in dofs} for k in ("first", "peak")}
+    meta = {"method": method, "model": base.describe(), "model_class": type(base).__name__,
+            "joints": [j.describe() for j in getattr(base, "joints", [])], "params": base.params,
+            "stop_reason": stop, "closed": closed, "ends_on_equilibrium": bool(returned)}
+    meta.update(meta_extra)
+    clean = [{k: v for k, v in s.items() if k not in ("residual_history", "_jacobian")} for s in stats]
+    br = Branch(param, params, omega, X, amps, strain, clean, special, meta)
+    br._datas = datas  # continuation data per point (phase references), not saved
+    return br
+
+
+def _attach_stability(branch: Branch, results: list, extra: dict) -> Branch:
+    """Store per-point :class:`~casquealer.floquet.FloquetResult` s (None where there is no orbit)
+    on the branch and classify the changes of stability between neighbours."""
+    from .floquet import classify_multiplier_crossing
+
+    n = len(branch)
+    ns = max((len(r.multipliers) for r in results if r is not None), default=0)
+    mult = np.full((n, ns), np.nan + 0j)
+    stable = np.zeros(n, bool)
+    triv = np.full(n, np.nan)
+    maxabs = np.full(n, np.nan)
+    marginal = []
+    for i, r in enumerate(results):
+        if r is None:
+            continue
+        mult[i], stable[i], triv[i], maxabs[i] = r.multipliers, r.stable, r.trivial_error, r.max_nontrivial_abs
+        if r.marginal:
+            marginal.append(i)
+    branch.multipliers, branch.stable, branch.trivial_error = mult, stable, triv
+    branch.meta.update(extra)
+    branch.meta.update({"max_nontrivial_abs": maxabs.tolist(), "marginal_points": marginal})
+    changes = []
+    fold_idx = [f.index for f in branch.folds]
+    valid = [i for i, r in enumerate(results) if r is not None and not r.marginal]
+    for i, j in zip(valid[:-1], valid[1:]):
+        if stable[i] == stable[j]:
+            continue
+        c = classify_multiplier_crossing(mult[i], mult[j])
+        kind = "unclassified" if c is None else c.kind
+        name = {"+1": "fold" if any(i - 1 <= k <= j for k in fold_idx) else "branch_point",
+                "-1": "period_doubling", "complex": "neimark_sacker"}.get(kind, "unclassified")
+        changes.append({"between": [int(i), int(j)], "param": float(0.5 * (branch.param[i] + branch.param[j])),
+                        "crossing": kind, "kind": name, "from": "stable" if stable[i] else "unstable",
+                        "at": [float(c.at.real), float(c.at.imag)] if c is not None else None})
+    branch.meta["stability_changes"] = changes
+    return branch
+
+
+def _returned_monitor(deviation: Callable[[np.ndarray], np.ndarray], weights: np.ndarray, amplitude_bound,
+                      max_coef):
+    """Monitor factory for orbits started at a Hopf point: stop when the branch has gone through
+    the equilibrium -- the orbit's deviation from the equilibrium turns against the previous
+    point's (beyond a Hopf point lies the half-period-shifted copy of the same branch) -- or
+    exceeds an amplitude bound."""
+    def make():
+        state = {"prev": None}
+
+        def monitor(x, k):
+            d = deviation(x)
+            if state["prev"] is not None and np.dot(weights * d, state["prev"]) < 0:
+                return "returned to the equilibrium (Hopf point)"
+            state["prev"] = d
+            if amplitude_bound is not None and max_coef(x) > amplitude_bound:
+                return f"amplitude above {amplitude_bound:g}"
+            return None
+        return monitor
+    return make
+
+
+# -- harmonic balance -------------------------------------------------------------------------------
 def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Sequence[int] = (1,),
                 bounds: tuple[float, float] | None = None, *, n_time: int | None = None,
                 constant: bool | None = None, phase_dof: str | None = None, direction: int | str = +1,
@@ -91,7 +298,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
         For starts that are not Hopf points: direction of the parameter; "both" continues each
         way and joins the two halves (a closed branch is recognised either way).
     amplitude_bound : float, optional
-        Stop when the largest displacement amplitude exceeds this.
+        Stop when the largest displacement coefficient exceeds this.
     method : {"arclength", "natural"}
         Pseudo-arclength (default; passes folds) or natural-parameter continuation (paper
         Fig. C.11; stops at the first fold, ``stop_reason == "fold"``).
@@ -112,32 +319,32 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
     bounds = _check_bounds(param, bounds)
     t_build = time.perf_counter()
     from_hopf = isinstance(start, HopfPoint)
+    base = _base_model(model, start)
     if from_hopf:
-        base = model.with_params(**start.model.params)
         phi = start.eigenvector[: model.n_dof]
         k = phase_dof if phase_dof is not None else int(np.argmax(np.abs(phi)))
         hb = HarmonicBalance(base, harmonics, constant, n_time, k)
         c0 = hb.from_mode(phi, start.omega, start_amplitude)
         omega0 = start.omega
     else:
-        if hasattr(start, "system") and isinstance(start.system, MechanicalModel):
-            base = model.with_params(**start.system.params)
-        else:
-            base = model
         hb0 = HarmonicBalance(base, harmonics, constant, n_time, 0)
         Y, omega0 = _orbit_samples(start, max(256, 4 * hb0.n_time))
         q = Y[:, : model.n_dof]
-        first = np.abs(np.fft.rfft(q, axis=0)[1])
-        k = phase_dof if phase_dof is not None else int(np.argmax(first))
+        k = phase_dof if phase_dof is not None else int(np.argmax(np.abs(np.fft.rfft(q, axis=0)[1])))
         hb = HarmonicBalance(base, harmonics, constant, n_time, k)
         c0 = hb.from_samples(q)
     problem = hb.continuation_problem(param)
     build_time = time.perf_counter() - t_build
 
-    pv = base.param_vector()
     x0 = np.concatenate([c0, [omega0, base.param(param)]])
     if bounds is not None and not bounds[0] <= x0[-1] <= bounds[1]:
         raise ParameterError(f"the start ({param} = {x0[-1]:g}) lies outside the bounds {bounds}")
+    n_x = len(x0)
+    weights = np.ones(n_x)
+    weights[-1] = _param_weight(bounds, base, param)
+    i_amp = hb.coef_index("a", hb.harmonics[0], hb.phase_dof)
+    start_row = np.zeros(n_x)
+    start_row[i_amp] = 1.0
     guess_norm = np.linalg.norm(c0)
 
     def start_check(x):
@@ -146,41 +353,46 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
                     "solution near the guess")
         return None
 
-    n_x = len(x0)
-    weights = _param_weights(n_x, bounds, base, param)
-    i_amp = hb.coef_index("a", hb.harmonics[0], hb.phase_dof)
-    label = f"HB {list(hb.harmonics)} in {param}"
-    opt = _options(param, bounds, ds, ds_max, max_steps, method, solver, progress, label, tol)
-
-    def monitor(x, k_):
-        # the phase condition makes a_{h1,k} > 0 on the branch; a sign change means the branch
-        # went through zero amplitude, i.e. it met the equilibrium at a Hopf point (beyond it
-        # lies the half-period-shifted copy of the same branch)
-        if x[i_amp] <= 0 < state["prev"]:
-            return "returned to the equilibrium (Hopf point)"
-        state["prev"] = x[i_amp]
-        if amplitude_bound is not None and np.max(np.abs(hb.coefficients(x))) > amplitude_bound:
-            return f"amplitude above {amplitude_bound:g}"
-        return None
-
-    t0 = time.perf_counter()
-    runs = []
-    if from_hopf:
+    def monitor_factory():
+        # the phase condition makes a_{h1,k} > 0 on the branch; a sign change means the branch went
+        # through zero amplitude, i.e. it met the equilibrium at a Hopf point (beyond it lies the
+        # half-period-shifted copy of the same branch)
         state = {"prev": c0[i_amp]}
-        runs.append(continue_curve(problem, x0, n_x - 1, direction=+1, options=opt, weights=weights, data=pv,
-                                   monitor=monitor, start_index=i_amp, start_check=start_check))
-    else:
-        if direction not in (+1, -1, "both"):
-            raise ParameterError(f"direction must be +1, -1 or 'both', got {direction!r}")
-        dirs = (+1, -1) if direction == "both" else (direction,)
-        for d in dirs:
-            state = {"prev": c0[i_amp]}
-            runs.append(continue_curve(problem, x0, n_x - 1, direction=d, options=opt, weights=weights, data=pv,
-                                       monitor=monitor, start_check=start_check))
-            if runs[-1].closed:
-                break
+
+        def monitor(x, k_):
+            if x[i_amp] <= 0 < state["prev"]:
+                return "returned to the equilibrium (Hopf point)"
+            state["prev"] = x[i_amp]
+            if amplitude_bound is not None and np.max(np.abs(hb.coefficients(x))) > amplitude_bound:
+                return f"amplitude above {amplitude_bound:g}"
+            return None
+        return monitor
+
+    opt = ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-7, max_steps=max_steps, bounds=bounds, newton_tol=tol,
+                              method=method, solver=solver, progress=progress, label=f"HB {list(hb.harmonics)} in {param}",
+                              close_tol=1e-4)
+    t0 = time.perf_counter()
+    runs = _run(problem, x0, n_x, n_x - 1, opt, weights, base.param_vector(), None, monitor_factory,
+                start_row, start_check, from_hopf, direction)
     elapsed = time.perf_counter() - t0
-    br = _assemble_hb_branch(hb, param, runs, base, build_time, elapsed, from_hopf, start, i_amp, bounds)
+    X, stats, datas, special, stop, closed = _merge(runs)
+    returned = "returned to the equilibrium" in stop
+    a_joint = base.numeric_matrices()["a"][:, 0] if base.attachments else None
+
+    def measure(x):
+        _, q = hb.time_samples(x, N_MEASURE)
+        return signal_measures(q, a_joint)
+
+    meta = {"options": hb.describe(), "build_time": build_time, "continuation_time": elapsed,
+            "x_layout": f"HB coefficients ({hb.layout.n_coef} x {hb.layout.n_dof}, row-major: c0?, a_h, b_h per "
+                        f"harmonic), omega, {param}"}
+    def hb_equilibrium(x, value, om):
+        x = np.zeros_like(x)
+        x[-2:] = om, value
+        return x
+
+    br = _assemble("hb", param, base, X, stats, datas, special, stop, closed, measure, lambda x: x[-2], meta,
+                   from_hopf, start, returned, hb_equilibrium)
     if stability:
         hb_branch_stability(br, base, hb)
     return br
@@ -189,13 +401,11 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
 def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBalance | None = None) -> Branch:
     """Floquet multipliers at every point of an HB branch (in place; returns the branch).
 
-    ``branch.multipliers`` are from the variational equations along the HB orbit (they inherit
-    the HB truncation error, measured by ``branch.trivial_error``); Hill's method is computed
-    alongside and ``meta["hill_disagreements"]`` lists the points where the two disagree on
-    the largest nontrivial modulus (by more than 1e-3) or on the verdict. Points where the
-    truncation error could overturn the verdict are listed in ``meta["uncertain_points"]``.
-    Changes of stability between consecutive points are classified from the multipliers and
-    recorded in ``meta["stability_changes"]``.
+    ``branch.multipliers`` come from the variational equations along the HB orbit: they inherit
+    the HB truncation error, measured by ``branch.trivial_error``, and a point whose verdict that
+    error could overturn is listed in ``meta["marginal_points"]``. Hill's method is computed
+    alongside; ``meta["hill_disagreements"]`` lists the points where the two differ in the
+    largest nontrivial modulus (by more than 1e-3) or in the verdict.
     """
     from .hb_floquet import hb_floquet
 
@@ -203,159 +413,136 @@ def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBala
     opts = branch.meta["options"]
     if hb is None:
         hb = HarmonicBalance(model, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"])
-    n = len(branch)
-    ns = model.n_states
-    mult = np.full((n, ns), np.nan + 0j)
-    hill = np.full((n, ns), np.nan + 0j)
-    stable = np.zeros(n, bool)
-    triv = np.full(n, np.nan)
-    maxabs = np.full(n, np.nan)
-    disagree, uncertain = [], []
-    for i in range(n):
-        x = branch.x[i]
-        if not np.any(x[:-2]):  # the Hopf end point (zero amplitude): equilibrium, no orbit
+    results, hill, disagree = [], [], []
+    for i, x in enumerate(branch.x):
+        if i == len(branch) - 1 and branch.meta.get("ends_on_equilibrium"):
+            results.append(None)  # the Hopf end point: the equilibrium, no orbit
+            hill.append(np.full(model.n_states, np.nan + 0j))
             continue
-        m = model.with_params(**{branch.param_name: x[-1]})
-        f = hb_floquet(hb, x[:-2], x[-2], m)
-        mult[i], hill[i], stable[i], triv[i] = f.monodromy, f.hill, f.stable, f.trivial_error
-        maxabs[i] = f.max_nontrivial_abs
+        f = hb_floquet(hb, x[:-2], x[-2], model.with_params(**{branch.param_name: x[-1]}))
+        results.append(f.result)
+        hill.append(f.hill)
         if not f.agree:
             disagree.append(i)
-        if f.info["uncertain"]:
-            uncertain.append(i)
-    branch.multipliers, branch.stable, branch.trivial_error = mult, stable, triv
-    branch.meta.update({
-        "stability_method": "Floquet multipliers, monodromy along the HB orbit (CVODES); Hill's method alongside",
+    hill = np.array(hill)
+    return _attach_stability(branch, results, {
+        "stability_method": "Floquet multipliers: monodromy along the HB orbit (CVODES); Hill's method alongside",
         "hill_multipliers": {"re": hill.real.tolist(), "im": hill.imag.tolist()},
-        "max_nontrivial_abs": maxabs.tolist(),
-        "hill_disagreements": disagree,
-        "uncertain_points": uncertain,
-        "floquet_time": time.perf_counter() - t0,
-    })
-    branch.meta["stability_changes"] = _stability_changes(branch)
-    return branch
+        "hill_disagreements": disagree, "floquet_time": time.perf_counter() - t0})
 
 
-def _stability_changes(branch: Branch) -> list[dict]:
-    """Where the Floquet verdict changes along a branch, with the multiplier that crossed the unit
-    circle: "+1" (fold if the parameter turns there, else a branch point), "-1" (period
-    doubling) or "complex" (Neimark-Sacker)."""
-    out = []
-    mult = branch.multipliers
-    folds = [f.index for f in branch.folds]
-    for i in range(len(branch) - 1):
-        a, b = mult[i], mult[i + 1]
-        if np.isnan(a).any() or np.isnan(b).any() or branch.stable[i] == branch.stable[i + 1]:
-            continue
-        crossing = _crossing_kind(a, b)
-        kind = {"+1": "fold" if any(abs(i - k) <= 1 for k in folds) else "branch_point",
-                "-1": "period_doubling", "complex": "neimark_sacker"}.get(crossing, "unclassified")
-        out.append({"index": i, "param": float(0.5 * (branch.param[i] + branch.param[i + 1])), "crossing": crossing,
-                    "kind": kind, "from": "stable" if branch.stable[i] else "unstable"})
-    return out
+# -- collocation ------------------------------------------------------------------------------------
+def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, ncol: int = 4,
+                         bounds: tuple[float, float] | None = None, *, scheme: str = "gauss",
+                         direction: int | str = +1, ds: float = 0.02, ds_max: float = 2.0, max_steps: int = 2000,
+                         amplitude_bound: float | None = None, start_amplitude: float = 1e-2,
+                         method: str = "arclength", solver: str = "newton", tol: float = 1e-10,
+                         progress: bool | None = None, stability: bool = True) -> Branch:
+    """Continue a branch of periodic orbits in ``param`` by orthogonal collocation.
 
+    The orbit y(tau), tau in [0, 1], of y' = T f(y, p) is a piecewise polynomial of degree
+    ``ncol`` on ``ntst`` mesh intervals (Gauss-Legendre points, or ``scheme="radau"``), periodic,
+    with AUTO's integral phase condition against the previous point; the period T is unknown.
+    The continuation engine, options and the returned :class:`~casquealer.branch.Branch` are
+    the same as for :func:`continue_hb`; ``start`` is a HopfPoint (first orbit of amplitude
+    ``start_amplitude`` from the eigenvector), a PeriodicOrbit (from HB, simulation, ...) or
+    a (t, Y) tuple of one period of the full state. Floquet multipliers come from the
+    monodromy matrix of the collocation equations by condensation, at no extra solve.
+    """
+    from .collocation import Collocation, periodic_orbit
+    from .floquet import FloquetResult
+    from .simulate import orbit_from_samples
 
-def _crossing_kind(a: np.ndarray, b: np.ndarray) -> str:
-    """Which multiplier crossed the unit circle between two sets (trivial one removed)."""
-    def nontrivial(m):
-        return np.delete(m, int(np.argmin(np.abs(m - 1.0))))
-
-    na, nb = nontrivial(a), nontrivial(b)
-    ia = int(np.argmax(np.abs(na)))
-    ib = int(np.argmax(np.abs(nb)))
-    z = nb[ib] if abs(nb[ib]) > abs(na[ia]) else na[ia]  # the one outside the unit circle
-    if abs(z.imag) > 1e-6 * max(1.0, abs(z)):
-        return "complex"
-    return "+1" if z.real > 0 else "-1"
-
-
-def _end_hopf_point(base, param, x_prev, x_end, i_amp):
-    """The Hopf point where a branch met the equilibrium, between two points whose phase-DOF
-    amplitude changed sign: the zero of the amplitude by linear interpolation, refined on the
-    equilibrium by :func:`~casquealer.linear.hopf_points` in a small bracket around it."""
-    from .linear import hopf_points
-
-    lam = x_prev[i_amp] / (x_prev[i_amp] - x_end[i_amp])
-    p_est = x_prev[-1] + lam * (x_end[-1] - x_prev[-1])
-    half = max(abs(x_end[-1] - x_prev[-1]), 1e-6 * max(1.0, abs(p_est)))
-    hps = hopf_points(base, param, (p_est - 2 * half, p_est + 2 * half), n=21)
-    if hps:
-        hp = min(hps, key=lambda h: abs(h.value - p_est))
-        return hp.value, hp.omega
-    return p_est, x_prev[-2] + lam * (x_end[-2] - x_prev[-2])
-
-
-def _criticality(base, param: str, p_h: float, X: np.ndarray) -> str:
-    """Super- or subcritical from the side of the Hopf point the branch grows into: a branch on
-    the side where the equilibrium is unstable is supercritical (generic Hopf bifurcation)."""
-    from .linear import eigenvalues
-
-    off = X[:, -1] - p_h
-    moved = np.nonzero(np.abs(off) > 1e-7 * max(1.0, abs(p_h)))[0]
-    if len(moved) == 0:
-        return "degenerate"
-    side = np.sign(off[moved[0]])
-    probe = p_h + side * 1e-4 * max(1.0, abs(p_h))
-    unstable_there = eigenvalues(base, **{param: probe}).real.max() > 0
-    return "supercritical" if unstable_there else "subcritical"
-
-
-def _assemble_hb_branch(hb: HarmonicBalance, param: str, runs, base, build_time, elapsed, from_hopf, start,
-                        i_amp, bounds) -> Branch:
-    if len(runs) == 2:
-        X = np.vstack([runs[1].x[::-1], runs[0].x[1:]])
-        stats = runs[1].stats[::-1] + runs[0].stats[1:]
-        offset = len(runs[1].x) - 1
-        special = [BranchPoint(s.kind, s.value, offset - s.index - 1 if s.index > 0 else offset, s.x, s.info)
-                   for s in runs[1].special] + \
-                  [BranchPoint(s.kind, s.value, s.index + offset, s.x, s.info) for s in runs[0].special]
-        stop = f"{runs[1].stop_reason} / {runs[0].stop_reason}"
-    else:
-        X, stats = runs[0].x, runs[0].stats
-        special = [BranchPoint(s.kind, s.value, s.index, s.x, s.info) for s in runs[0].special]
-        stop = runs[0].stop_reason
-    closed = any(r.closed for r in runs)
-    n_x = X.shape[1]
+    if not isinstance(model, System):
+        raise CasquealerError("continue_collocation needs a System (model)")
+    model.param_index(param)
+    bounds = _check_bounds(param, bounds)
+    t_build = time.perf_counter()
+    from_hopf = isinstance(start, HopfPoint)
+    base = _base_model(model, start)
     if from_hopf:
-        p_h = float(start.value if start.param == param else base.param(param))
-        special.insert(0, BranchPoint("hopf", p_h, 0, X[0], {"omega": float(start.omega),
-                                                             "criticality": _criticality(base, param, p_h, X),
-                                                             "note": "branch starts at this Hopf point"}))
-        if "returned to the equilibrium" in stop:
-            # the last point lies past the equilibrium (mirrored copy): replace it by the Hopf point
-            value, omega = _end_hopf_point(base, param, X[-2], X[-1], i_amp)
-            X = X[:-1].copy()
-            stats = stats[:-1]
-            x_h = np.zeros_like(X[-1])
-            x_h[-2:] = omega, value
-            X = np.vstack([X, x_h])
-            stats.append({"iterations": 0, "residual": 0.0, "converged": True, "note": "Hopf point (equilibrium)"})
-            special.append(BranchPoint("hopf", float(value), len(X) - 1, x_h,
-                                       {"omega": float(omega), "note": "branch ends on the equilibrium"}))
-    dofs = base.dof_names
-    for s in special:
-        a = hb.amplitudes(s.x)
-        s.info["amplitudes"] = {k: {d: float(v[j]) for j, d in enumerate(dofs)} for k, v in a.items()}
-    amps = {"first": {d: np.empty(len(X)) for d in dofs}, "peak": {d: np.empty(len(X)) for d in dofs}}
-    strain = np.empty(len(X))
-    for i, x in enumerate(X):
-        a = hb.amplitudes(x)
-        for j, d in enumerate(dofs):
-            amps["first"][d][i] = a["first"][j]
-            amps["peak"][d][i] = a["peak"][j]
-        strain[i] = hb.joint_strain(x)
-    meta = {
-        "method": "hb",
-        "model": base.describe(),
-        "model_class": type(base).__name__,
-        "joints": [j.describe() for j in base.joints],
-        "params": base.params,
-        "options": hb.describe(),
-        "stop_reason": stop,
-        "closed": closed,
-        "build_time": build_time,
-        "continuation_time": elapsed,
-        "x_layout": f"HB coefficients ({hb.layout.n_coef} x {hb.layout.n_dof}, row-major: c0?, a_h, b_h per harmonic), omega, {param}",
-    }
-    return Branch(param, X[:, n_x - 1].copy(), X[:, n_x - 2].copy(), X, amps, strain,
-                  [{k: v for k, v in s.items() if k != "residual_history"} for s in stats], special, meta)
+        orbit0 = periodic_orbit(base, start, ntst=ntst, ncol=ncol, scheme=scheme, amplitude=start_amplitude, tol=tol)
+        base = base.with_params(**{param: orbit0.system.param(param)}) if start.param == param else base
+    elif isinstance(start, tuple):
+        orbit0 = orbit_from_samples(base, start[0], start[1])
+    elif hasattr(start, "sample") and hasattr(start, "period"):
+        orbit0 = start
+    else:
+        raise CasquealerError(f"cannot start a branch from {type(start).__name__}: give a HopfPoint, a "
+                              f"PeriodicOrbit or a (t, Y) tuple of one period")
+    if orbit0.n_states != base.n_states:
+        raise ParameterError(f"the start orbit has {orbit0.n_states} states, the model {base.n_states}")
+    col = Collocation(base, ntst, ncol, scheme, param=param)
+    problem = col.problem()
+    build_time = time.perf_counter() - t_build
+    x0 = col.pack(orbit0)
+    x0[-1] = orbit0.system.param(param) if orbit0.system is not None else base.param(param)
+    if bounds is not None and not bounds[0] <= x0[-1] <= bounds[1]:
+        raise ParameterError(f"the start ({param} = {x0[-1]:g}) lies outside the bounds {bounds}")
+    n_x = len(x0)
+    weights = col.weights(_param_weight(bounds, base, param))
+    nY = col.n_y
+    yeq = base.equilibrium() if from_hopf else None
+    # amplitude-like coordinate: projection of the orbit's deviation on the start orbit's deviation
+    ref = x0[:nY] - (np.tile(yeq, nY // base.n_states) if yeq is not None else 0.0)
+    start_row = np.zeros(n_x)
+    start_row[:nY] = weights[:nY] * ref / max(np.sqrt(np.dot(weights[:nY] * ref, ref)), 1e-300)
+    nst = base.n_states
+
+    def spread(x):
+        Y = x[:nY].reshape(-1, nst)
+        return float(np.max(Y.max(axis=0) - Y.min(axis=0)))
+
+    eps = spread(x0)
+
+    def start_check(x):
+        if spread(x) < 1e-6 * max(eps, 1e-300):
+            return "the start orbit collapsed to the equilibrium (trivial solution rejected)"
+        return None
+
+    def deviation(x):
+        yeq_x = base.with_params(**{param: float(x[-1])}).equilibrium()
+        return x[:nY] - np.tile(yeq_x, nY // nst)
+
+    monitor_factory = _returned_monitor(deviation if from_hopf else (lambda x: np.ones(1)), weights[:nY] if from_hopf
+                                        else np.ones(1), amplitude_bound, lambda x: np.max(np.abs(x[:nY])))
+    opt = ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-7, max_steps=max_steps, bounds=bounds, newton_tol=tol,
+                              method=method, solver=solver, progress=progress,
+                              label=f"collocation N={ntst} m={ncol} in {param}", close_tol=1e-4)
+    t0 = time.perf_counter()
+    runs = _run(problem, x0, n_x, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
+                monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction)
+    elapsed = time.perf_counter() - t0
+    X, stats, datas, special, stop, closed = _merge(runs)
+    returned = "returned to the equilibrium" in stop
+    ndof = getattr(base, "n_dof", base.n_states)
+    a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
+
+    def measure(x):
+        _, Y = col.orbit(x).sample(N_MEASURE)
+        return signal_measures(Y[:, :ndof], a_joint)
+
+    meta = {"options": {"ntst": ntst, "ncol": ncol, "scheme": scheme}, "build_time": build_time,
+            "continuation_time": elapsed,
+            "x_layout": f"collocation node values (N={ntst} intervals x {ncol + 1} nodes x {nst} states), T, {param}"}
+    def col_equilibrium(x, value, om):
+        x = x.copy()
+        x[:nY] = np.tile(base.with_params(**{param: value}).equilibrium(), nY // nst)
+        x[nY], x[-1] = 2 * np.pi / om, value
+        return x
+
+    br = _assemble("collocation", param, base, X, stats, datas, special, stop, closed, measure,
+                   lambda x: 2 * np.pi / x[nY], meta, from_hopf, start, returned, col_equilibrium)
+    if stability:
+        t1 = time.perf_counter()
+        results = []
+        for i, (x, d) in enumerate(zip(br.x, datas)):
+            if returned and i == len(br) - 1:
+                results.append(None)
+                continue
+            _, J = problem.evaluate(x, d)
+            results.append(FloquetResult.from_monodromy(problem.monodromy(J), "condensation"))
+        _attach_stability(br, results, {"stability_method": "Floquet multipliers: monodromy of the collocation "
+                                                            "equations by condensation",
+                                        "floquet_time": time.perf_counter() - t1})
+    return br

@@ -44,6 +44,8 @@ def test_truncation_error_shows_in_trivial_multiplier(poly, branch9):
     b1 = cq.continue_hb(poly, "kx", start=hp, harmonics=[1], bounds=(3.0, 40.0))
     i = int(np.argmin(np.abs(b1.param - 27.0) + 100 * (np.arange(len(b1)) < 150)))
     assert b1.trivial_error[i] > 1e-2
-    assert b1.stable[i]  # the moduli still say stable
+    # the verdict is then "marginal" (undecidable at this accuracy), never a confident answer
+    assert i in b1.meta["marginal_points"] and not b1.stable[i]
+    assert b1.meta["max_nontrivial_abs"][i] < 1.0  # the moduli lean to stable, within the error
     assert b1.multipliers.shape == (len(b1), 6)
     assert b1.meta["hill_disagreements"] == [] or len(b1.meta["hill_disagreements"]) < 5

@@ -1,0 +1,77 @@
+"""Collocation branches through the same engine as HB: paper Fig. 4 and 6 checks, stability."""
+
+import numpy as np
+import pytest
+
+import casquealer as cq
+
+
+@pytest.fixture(scope="module")
+def kx_col(poly):
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    return cq.continue_collocation(poly, "kx", start=hp, ntst=30, ncol=4, bounds=(3.0, 40.0))
+
+
+def test_kx_collocation_branch_folds_and_stability(kx_col, poly):
+    br = kx_col
+    folds = sorted(f.value for f in br.folds)
+    assert len(folds) == 2 and abs(folds[0] - 7.0) < 0.5 and abs(folds[1] - 33.0) < 0.5
+    hopf = [s for s in br.special if s.kind == "hopf"]
+    assert len(hopf) == 2 and abs(hopf[1].value - 32.33398) < 1e-4
+    # paper's reading of Fig. 6: unstable between the lower Hopf point and the fold near 7,
+    # stable beyond the fold, unstable again close to the upper Hopf point
+    i7 = br.folds[0].index if br.folds[0].value < 20 else br.folds[1].index
+    assert not br.stable[1:i7 - 1].any()
+    mid = (br.param > 10) & (br.param < 30) & (np.arange(len(br)) > i7)
+    assert br.stable[mid].all()
+    assert not br.stable[-3]
+    assert np.nanmax(br.trivial_error) < 1e-6
+    # the largest x amplitude at the lower fold, as HB finds
+    assert br.amplitude("x").max() > 100
+
+
+def test_collocation_and_hb135_agree_on_the_kx_branch(kx_col, poly):
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    hb = cq.continue_hb(poly, "kx", start=hp, harmonics=[1, 3, 5, 7, 9], bounds=(3.0, 40.0), stability=False)
+    for f_hb, f_col in zip(sorted(f.value for f in hb.folds), sorted(f.value for f in kx_col.folds)):
+        assert abs(f_hb - f_col) < 1e-5
+    # at kx = 20 on the stable part: amplitudes agree to the HB truncation error
+    def at(br, kx):
+        sel = (np.arange(len(br)) > len(br) // 3) & (br.amplitude("x") < 5)
+        o = np.argsort(br.param[sel])
+        return np.interp(kx, br.param[sel][o], br.amplitude("y")[sel][o]), np.interp(kx, br.param[sel][o], br.omega[sel][o])
+    a_hb, w_hb = at(hb, 20.0)
+    a_c, w_c = at(kx_col, 20.0)
+    assert abs(a_hb - a_c) / a_c < 2e-3 and abs(w_hb - w_c) / w_c < 1e-4
+
+
+def test_collocation_mu_branch_near_hopf_matches_hb135(poly):
+    # paper Fig. 4 / issue 4: collocation and HB {1,3,5} within 1 % near the Hopf point in mu
+    hp = cq.hopf_points(poly, "mu", (0.0, 1.2))[0]
+    col = cq.continue_collocation(poly, "mu", start=hp, ntst=30, ncol=4, bounds=(0.4, 0.6), stability=False)
+    hb3 = cq.continue_hb(poly, "mu", start=hp, harmonics=[1, 3, 5], bounds=(0.4, 0.6), stability=False)
+    hb1 = cq.continue_hb(poly, "mu", start=hp, harmonics=[1], bounds=(0.4, 0.6), stability=False)
+    def at(br, mu):
+        sel = br.param > 0.4502
+        o = np.argsort(br.param[sel])
+        return np.interp(mu, br.param[sel][o], br.amplitude("x")[sel][o])
+    for mu in (0.47, 0.5, 0.55):
+        assert abs(at(hb3, mu) - at(col, mu)) / at(col, mu) < 0.01
+    assert abs(at(hb1, 0.55) - at(col, 0.55)) > abs(at(hb3, 0.55) - at(col, 0.55))
+
+
+def test_collocation_branch_round_trip(tmp_path, kx_col):
+    back = cq.Branch.load(kx_col.save(tmp_path / "c.json"))
+    np.testing.assert_array_equal(back.x, kx_col.x)
+    np.testing.assert_array_equal(back.multipliers, kx_col.multipliers)
+    assert back.meta["method"] == "collocation"
+
+
+def test_collocation_branch_from_simulated_orbit(poly):
+    m = poly.with_params(kx=20.0)
+    orbit = cq.steady_state_orbit(m, [0.5, -3.0, 0.0, 0.0, 0.0, 0.0])
+    br = cq.continue_collocation(m, "kx", start=orbit, ntst=30, bounds=(19.0, 21.0), direction="both")
+    assert br.param.min() == pytest.approx(19.0) and br.param.max() == pytest.approx(21.0)
+    assert br.stable.all()
+    j = int(np.argmin(np.abs(br.param - 20.0)))
+    assert br.amplitude("x")[j] == pytest.approx(orbit.amplitude("x"), rel=1e-5)
