@@ -1,0 +1,60 @@
+"""Bifurcations of periodic orbits on the kx branch near the upper fold (Fig. 6c), located,
+confirmed by time integration, and the secondary branch switched onto."""
+
+import numpy as np
+import pytest
+
+import casquealer as cq
+from casquealer.bifurcation import confirm_by_simulation, locate_stability_changes, switch_branch
+
+
+@pytest.fixture(scope="module")
+def upper(poly):
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[1]
+    br = cq.continue_collocation(poly, "kx", start=hp, ntst=30, ncol=4, bounds=(30.0, 40.0), max_steps=260,
+                                 ds_max=0.1)
+    return br, locate_stability_changes(br, poly)
+
+
+def test_changes_on_the_upper_branch(upper):
+    br, changes = upper
+    kinds = [(c.kind, round(c.value, 3)) for c in changes]
+    # the fold near 33 (paper) and, not in the paper's reading, two branch points on the
+    # "stable" large-amplitude branch with an unstable window between them
+    assert kinds[0][0] == "fold" and abs(changes[0].value - 32.9966) < 1e-3
+    bps = [c for c in changes if c.kind == "branch_point"]
+    assert len(bps) == 2
+    assert abs(bps[0].value - 32.921) < 5e-3 and abs(bps[1].value - 32.657) < 5e-3
+    for c in changes:  # at the located point a second multiplier is 1 (the trivial one being the other)
+        assert np.sort(np.abs(c.multipliers - 1.0))[1] < 1e-4
+
+
+def test_branch_points_confirmed_by_simulation(upper, poly):
+    br, changes = upper
+    for c in [c for c in changes if c.kind == "branch_point"]:
+        res = confirm_by_simulation(br, poly, c)
+        for side in ("before", "after"):
+            r = res[side]
+            assert r["agrees"]
+            # the simulated growth per period matches the largest nontrivial multiplier
+            assert abs(r["growth_per_period_simulated"] - r["max_nontrivial_abs"]) < 0.1
+
+
+def test_switch_to_the_symmetry_broken_branch(upper, poly):
+    br, changes = upper
+    bps = [c for c in changes if c.kind == "branch_point"]
+    sec = switch_branch(br, poly, bps[0], stop_near=[bps[1].value], bounds=(32.0, 33.5))
+    assert "reached another branch point" in sec.stop_reason
+    # the secondary branch connects the two branch points and turns at a fold near 32.22
+    assert abs(sec.param.max() - bps[0].value) < 1e-3
+    assert abs(sec.param.min() - 32.22) < 0.02
+    # its orbits break the symmetry q(t + T/2) = -q(t) of the primary branch
+    from casquealer.collocation import Collocation
+    col = Collocation(poly, 30, 4, param="kx")
+    k = int(np.argmin(sec.param))
+    orbit = col.orbit(sec.x[k])
+    _, Y = orbit.sample(256)
+    assert np.abs(Y[:128] + Y[128:]).max() > 1e-3 * np.abs(Y).max()
+    x_prim = br.x[len(br) // 2]
+    _, Yp = col.orbit(x_prim).sample(256)
+    assert np.abs(Yp[:128] + Yp[128:]).max() < 1e-6 * np.abs(Yp).max()
