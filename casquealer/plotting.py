@@ -111,11 +111,12 @@ SPECIAL_MARKERS = {"fold": ("s", "C1", "FP"), "hopf": ("o", "C3", "HP"), "branch
 
 
 def _segments(mask: np.ndarray):
-    """Index ranges [i, j] (inclusive, overlapping by one point) of constant ``mask``."""
+    """Index ranges [i, j] (inclusive, overlapping by one point) of constant ``mask`` values."""
     out, start = [], 0
     for i in range(1, len(mask) + 1):
         if i == len(mask) or mask[i] != mask[start]:
-            out.append((start, min(i, len(mask) - 1), bool(mask[start])))
+            v = mask[start]
+            out.append((start, min(i, len(mask) - 1), bool(v) if isinstance(v, (bool, np.bool_)) else int(v)))
             start = i
     return out
 
@@ -132,9 +133,12 @@ def draw_branch(ax, branch, dof: str = "x", kind: str = "first", color=None, lab
         line, = ax.plot(p, a, "-", color=color, lw=lw, label=label)
         color = line.get_color()
     else:
+        # 0 unstable (dashed), 1 stable (solid), 2 marginal: undecidable at the method's accuracy (dotted)
+        state = np.asarray(branch.stable, int)
+        state[list(branch.meta.get("marginal_points", []))] = 2
         first = True
-        for i, j, st in _segments(np.asarray(branch.stable, bool)):
-            line, = ax.plot(p[i:j + 1], a[i:j + 1], "-" if st else "--", color=color, lw=lw,
+        for i, j, st in _segments(state):
+            line, = ax.plot(p[i:j + 1], a[i:j + 1], {0: "--", 1: "-", 2: ":"}[st], color=color, lw=lw,
                             label=label if first else None)
             color, first = line.get_color(), False
     if mark_special:
@@ -199,6 +203,9 @@ def plot_bifurcation(branches, path, dof: str = "x", kind: str = "first", labels
     if any(b.stable is None for b in branches):
         ax.text(0.01, 0.99, "stability not computed: one line style", transform=ax.transAxes, va="top", fontsize=7,
                 color="0.4")
+    else:
+        ax.text(0.01, 0.99, "Floquet: stable solid, unstable dashed, marginal dotted", transform=ax.transAxes,
+                va="top", fontsize=7, color="0.4")
     if own:
         return save_figure(fig, path, pdf)
     return None

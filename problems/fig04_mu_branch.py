@@ -7,7 +7,7 @@ methods agree; with growing distance HB {1} diverges from the others.
 
 import numpy as np
 
-from casquealer import BrakeModel, continue_hb, hopf_points, sweep
+from casquealer import BrakeModel, continue_collocation, continue_hb, hopf_points, sweep
 from casquealer.plotting import plot_bifurcation
 from casquealer.study import Comparison, Study, StudyResult
 
@@ -17,7 +17,9 @@ BOUNDS = (0.4, 1.0)
 def compute(quick=False):
     model = BrakeModel.paper("polynomial")
     hp = hopf_points(model, "mu", (0.0, 1.2))[0]
-    branches = {str(h): continue_hb(model, "mu", hp, harmonics=h, bounds=BOUNDS) for h in ([1], [1, 3, 5])}
+    branches = {str(h): continue_hb(model, "mu", hp, harmonics=h, bounds=BOUNDS, stability=not quick or h == [1])
+                for h in ([1], [1, 3, 5])}
+    branches["collocation"] = continue_collocation(model, "mu", hp, ntst=30 if quick else 40, ncol=4, bounds=BOUNDS)
     return model, hp, branches
 
 
@@ -25,22 +27,31 @@ def run(out, quick=False):
     model, hp, branches = compute(quick)
     files = []
     eq = sweep(model, "mu", BOUNDS, 121)
-    labels = [f"HB {k}" for k in branches]
+    labels = [f"HB {k}" if k != "collocation" else "collocation" for k in branches]
     for dof in ("x", "y", "z"):
         files.append(str(plot_bifurcation(list(branches.values()), out / f"fig04_{dof}.png", dof=dof, labels=labels,
                                           equilibrium=eq, title=f"Fig. 4: {dof} amplitude vs mu", pdf=True)))
     files.append(str(plot_bifurcation(list(branches.values()), out / "fig04b.png", dof="x", labels=labels,
                                       xlim=(0.8, 1.0), title="Fig. 4b: detail at higher mu", pdf=True)))
     for k, br in branches.items():
-        tag = k.strip("[]").replace(", ", "_")
-        files.append(str(br.save(out / f"fig04_hb{tag}.json")))
-        files.append(str(br.save(out / f"fig04_hb{tag}.csv")))
-    b1, b135 = branches["[1]"], branches["[1, 3, 5]"]
-    lines = [b1.summary(), b135.summary(), "", "relative x-amplitude difference HB{1} vs HB{1,3,5}:"]
+        tag = "col" if k == "collocation" else "hb" + k.strip("[]").replace(", ", "_")
+        files.append(str(br.save(out / f"fig04_{tag}.json")))
+        files.append(str(br.save(out / f"fig04_{tag}.csv")))
+    b1, b135, bc = branches["[1]"], branches["[1, 3, 5]"], branches["collocation"]
+
+    def past_fold(br, mu):
+        sel = br.param > hp.value
+        o = np.argsort(br.param[sel])
+        return np.interp(mu, br.param[sel][o], br.amplitude("x")[sel][o])
+
+    lines = [b1.summary(), b135.summary(), bc.summary(), "",
+             "x amplitude (first harmonic) on the branch past the fold, relative difference to collocation:"]
     for mu in (0.46, 0.5, 0.6, 0.8, 1.0):
-        a1 = np.interp(mu, b1.param, b1.amplitude("x"))
-        a3 = np.interp(mu, b135.param, b135.amplitude("x"))
-        lines.append(f"  mu = {mu:.2f}: x_amp HB{{1}} = {a1:.5f}, HB{{1,3,5}} = {a3:.5f}, rel. diff = {abs(a1 - a3) / a3:.2e}")
+        a1, a3, ac = past_fold(b1, mu), past_fold(b135, mu), past_fold(bc, mu)
+        lines.append(f"  mu = {mu:.2f}: collocation {ac:.5f}, HB{{1}} {a1:.5f} ({abs(a1 - ac) / ac:.2e}), "
+                     f"HB{{1,3,5}} {a3:.5f} ({abs(a3 - ac) / ac:.2e})")
+    lines.append("Floquet stability (collocation): " + "; ".join(f"{c['kind']} near mu = {c['param']:.5f} "
+                                                              f"({c['from']} before)" for c in bc.meta["stability_changes"]))
     comps = [Comparison("Hopf point mu_HP (start of the branch)", 0.45, hp.value, 0.005, "linear stability")]
     return StudyResult("fig04", files, comps, "\n".join(lines))
 
