@@ -176,6 +176,9 @@ class ContinuationOptions:
         Corrector tolerance (|F|_inf) and iteration limit.
     max_angle : float
         Largest angle (radians) between successive tangents before the step is refused.
+    corner_ds : float
+        Below ``corner_ds * ds_max`` a step that turns more than ``max_angle`` is accepted and
+        recorded as a "corner" (the curve is not smooth there).
     detect_folds : bool
         Detect and locate turning points in the parameter.
     close_tol : float
@@ -198,6 +201,7 @@ class ContinuationOptions:
     newton_tol: float = 1e-10
     newton_max_iter: int = 12
     max_angle: float = 0.3
+    corner_ds: float = 1e-4
     detect_folds: bool = True
     close_tol: float = 1e-3
     method: str = "arclength"
@@ -436,10 +440,17 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
                 t_new = _null_tangent(J, t_k, w, problem)
             except (np.linalg.LinAlgError, RuntimeError):
                 ok = False
+        corner = False
         if ok and not natural:
             angle = math.acos(max(-1.0, min(1.0, float(np.dot(t_new * w, t_k)))))
-            if angle > opt.max_angle and ds > opt.ds_min * 1.01:
-                ok = False
+            if angle > opt.max_angle:
+                # a smooth curve turns less and less as the step shrinks; a non-smooth one (a
+                # kink, e.g. where a friction joint starts to slip) does not: accept the step once
+                # it is small and record the corner
+                if ds > opt.corner_ds * opt.ds_max:
+                    ok = False
+                else:
+                    corner = True
         if ok and natural and t_new[param_index] * t_k[param_index] < 0:
             ok = False  # Newton jumped across a fold onto the other side of the branch
         if not ok:
@@ -464,8 +475,13 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
             stop_reason = f"monitor: {reason}"
             break
 
-        # fold: tangent's parameter component changes sign
-        if opt.detect_folds and not natural and t_new[param_index] * t_k[param_index] < 0:
+        if corner:
+            special.append(SpecialPoint("corner", float(x_new[param_index]), len(X) - 1, x_new.copy(),
+                                        {"angle": angle, "note": "the curve has a kink here (non-smooth problem)"}))
+        # fold: tangent's parameter component changes sign (not on a segment where the parameter
+        # is constant to round-off, e.g. a linear joint's vertical branch)
+        vertical = max(abs(t_new[param_index]), abs(t_k[param_index])) * math.sqrt(w[param_index]) < 1e-9
+        if opt.detect_folds and not natural and not vertical and t_new[param_index] * t_k[param_index] < 0:
             sp_ = _locate_fold(problem, data, x_k, t_k, x_new, t_new, param_index, w, opt)
             if sp_ is not None:
                 sp_.index = len(X) - 1

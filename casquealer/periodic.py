@@ -149,7 +149,9 @@ def _criticality(base: System, param: str, p_h: float, params: np.ndarray) -> st
     from .linear import eigenvalues
 
     off = params - p_h
-    moved = np.nonzero(np.abs(off) > 1e-7 * max(1.0, abs(p_h)))[0]
+    # excursions below 1e-6 relative are ignored: a friction joint's branch leaves the Hopf point
+    # vertically (linear while stuck) and may turn by round-off-sized amounts where it starts to slip
+    moved = np.nonzero(np.abs(off) > 1e-6 * max(1.0, abs(p_h)))[0]
     if len(moved) == 0:
         return "degenerate"
     probe = p_h + np.sign(off[moved[0]]) * 1e-4 * max(1.0, abs(p_h))

@@ -52,3 +52,14 @@ def test_monitor_stops_and_start_failure_is_reported():
     no_solution = CasadiResidual(x, x[0] ** 2 + x[1] ** 2 + 1.0)
     with pytest.raises(ConvergenceError, match="start point did not converge"):
         continue_curve(no_solution, np.array([0.5, 0.5]), 1)
+
+
+def test_corner_of_a_non_smooth_curve_is_passed_and_recorded():
+    x = ca.SX.sym("x", 2)  # (y, p) on y = 0.4 |p|: a kink of 44 degrees at p = 0
+    prob = CasadiResidual(x, x[0] - 0.4 * ca.fabs(x[1]))
+    res = continue_curve(prob, np.array([0.4, -1.0]), 1, options=ContinuationOptions(ds=0.1, ds_max=0.2,
+                                                                                     bounds=(-1.0, 1.0)))
+    assert res.stop_reason == "bounds" and res.param[-1] == pytest.approx(1.0)
+    corners = [s for s in res.special if s.kind == "corner"]
+    assert len(corners) == 1 and abs(corners[0].value) < 1e-3
+    assert not res.folds
