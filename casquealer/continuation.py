@@ -333,7 +333,9 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
                    update_data: Callable[[np.ndarray], Any] | None = None,
                    monitor: Callable[[np.ndarray, int], str | None] | None = None,
                    start_index: int | None = None, start_row: np.ndarray | None = None,
-                   start_check: Callable[[np.ndarray], str | None] | None = None) -> ContinuationResult:
+                   start_check: Callable[[np.ndarray], str | None] | None = None,
+                   accept: Callable[[np.ndarray, np.ndarray], bool] | None = None,
+                   invariant: Callable[[np.ndarray], np.ndarray] | None = None) -> ContinuationResult:
     """Continue the curve F(x) = 0 from ``x0`` (an approximate solution, corrected first).
 
     Parameters
@@ -366,6 +368,13 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     start_check : callable, optional
         ``start_check(x) -> reason or None`` on the corrected start; a reason raises
         :class:`~casquealer.errors.ConvergenceError` (e.g. the start collapsed to a trivial solution).
+    accept : callable, optional
+        ``accept(x_k, x_new) -> bool``: a converged step that fails it is refused and retried
+        with half the step (e.g. a jump onto a symmetric copy of the branch).
+    invariant : callable, optional
+        ``invariant(x) -> vector`` used to recognise the return to the start point of a closed
+        curve (default: x in the weighted norm). Periodic orbits need a time-shift invariant
+        one: the same orbit comes back with another phase.
     """
     opt = options or ContinuationOptions()
     if opt.method not in ("arclength", "natural"):
@@ -417,6 +426,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     stop_reason, closed = "max_steps", False
     max_dist = 0.0
     natural = opt.method == "natural"
+    inv0 = invariant(x) if invariant is not None else None
 
     while len(X) < opt.max_steps:
         x_k, t_k = X[-1], T[-1]
@@ -433,6 +443,8 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
             x_new, st = _correct(problem, data, x_pred, c, float(np.dot(c, x_pred)), opt)
         ok = st["converged"]
         J = st.pop("_jacobian", None)
+        if ok and accept is not None and not accept(x_k, x_new):
+            ok = False
         if ok:
             if J is None:  # IPOPT corrector: evaluate the Jacobian at the new point
                 _, J = problem.evaluate(x_new, data)
@@ -513,9 +525,15 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         progress.update(len(X), float(x_new[param_index]), ds)
 
         # closed curve
-        dist = math.sqrt(np.dot((x_new - X[0]) * w, x_new - X[0]))
+        if invariant is None:
+            dist = math.sqrt(np.dot((x_new - X[0]) * w, x_new - X[0]))
+            near = dist < max(opt.close_tol, 0.5 * ds)
+        else:
+            dist = float(np.linalg.norm(invariant(x_new) - inv0))
+            d_prev = float(np.linalg.norm(invariant(x_k) - inv0))
+            near = dist < max(opt.close_tol, 0.5 * ds) or (dist + d_prev < 1.5 * ds and len(X) > 10)
         max_dist = max(max_dist, dist)
-        if len(X) > 3 and max_dist > 10 * opt.close_tol and dist < max(opt.close_tol, 0.5 * ds):
+        if len(X) > 3 and max_dist > 10 * opt.close_tol and near:
             closed, stop_reason = True, "closed"
             break
         # step adaptation

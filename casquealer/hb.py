@@ -80,7 +80,13 @@ class HarmonicBalance:
     n_time : int, optional
         AFT samples per period (default :func:`default_n_time`).
     phase_dof : str or int
-        DOF whose sine coefficient of the lowest harmonic is set to zero (default: first DOF).
+        With ``phase="dof"``: the DOF whose sine coefficient of the lowest harmonic is set to zero
+        (default: first DOF). Always used to orient starting guesses.
+    phase : {"integral", "dof"}
+        Phase condition. ``"integral"`` (default): the orbit is orthogonal to the time shift of a
+        reference orbit (the previous branch point), sum_{d,h} h (a_h b_h^ref - b_h a_h^ref) = 0,
+        the Fourier form of AUTO's integral condition; robust when any one DOF's amplitude
+        passes through zero along a branch. ``"dof"``: b_{h1,k} = 0 for the phase DOF k.
 
     Unknown vector of the continuation problem: ``x = [coefficients, omega, param]`` with the
     coefficients ordered as ``X[j, d]`` (coefficient j = c0, a_h1, b_h1, a_h2, ... of DOF d),
@@ -88,7 +94,7 @@ class HarmonicBalance:
     """
 
     def __init__(self, model: MechanicalModel, harmonics: Sequence[int] = (1,), constant: bool | None = None,
-                 n_time: int | None = None, phase_dof: str | int = 0):
+                 n_time: int | None = None, phase_dof: str | int = 0, phase: str = "integral"):
         if not isinstance(model, MechanicalModel):
             raise CasquealerError("harmonic balance needs a MechanicalModel (second-order form with joints)")
         hs = sorted({int(h) for h in harmonics})
@@ -110,6 +116,9 @@ class HarmonicBalance:
         if self.n_time < 2 * max(hs) + 1:
             raise ParameterError(f"n_time = {self.n_time} cannot resolve harmonic {max(hs)} (needs > {2 * max(hs)})")
         self.phase_dof = model.dof_index(phase_dof) if isinstance(phase_dof, str) else int(phase_dof)
+        if phase not in ("integral", "dof"):
+            raise ParameterError(f"phase must be 'integral' or 'dof', got {phase!r}")
+        self.phase = phase
         self.layout = _Layout(model.n_dof, self.constant, self.harmonics)
         self._build_dft()
 
@@ -207,29 +216,59 @@ class HarmonicBalance:
     def residual_function(self, param: str) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Symbols ``(x, data, residual)`` of the continuation problem in ``param``.
 
-        x = [coefficients, omega, param]; data = the full parameter vector (its entry for
-        ``param`` is ignored); residual = [balance; phase condition] (n_x + 1 equations).
+        x = [coefficients, omega, param]; data = [the full parameter vector (its entry for
+        ``param`` is ignored), reference coefficients (``phase="integral"`` only)];
+        residual = [balance; phase condition] (n_x + 1 equations).
         """
-        key = ("hb_residual", self.harmonics, self.constant, self.n_time, self.phase_dof, param)
+        key = ("hb_residual", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, param)
         cache = self.model._shared
         if key not in cache:
             idx = self.model.param_index(param)
             L = self.layout
+            n_p = len(self.model.param_names)
             x = ca.SX.sym("x", L.n_x + 2)
-            pd = ca.SX.sym("p", len(self.model.param_names))
-            p = ca.SX(pd)
+            d = ca.SX.sym("d", n_p + (L.n_x if self.phase == "integral" else 0))
+            p = ca.SX(d[:n_p])
             p[idx] = x[L.n_x + 1]
             X = ca.reshape(x[: L.n_x], L.n_dof, L.n_coef).T
-            res = ca.vertcat(self.balance(X, x[L.n_x], p), x[self.coef_index("b", self.harmonics[0], self.phase_dof)])
-            cache[key] = (x, pd, res)
+            if self.phase == "integral":
+                phase = ca.dot(x[: L.n_x], ca.DM(self._shift_matrix()) @ d[n_p:])
+            else:
+                phase = x[self.coef_index("b", self.harmonics[0], self.phase_dof)]
+            cache[key] = (x, d, ca.vertcat(self.balance(X, x[L.n_x], p), phase))
         return cache[key]
+
+    def _shift_matrix(self) -> np.ndarray:
+        """G with (G c) the coefficients of d/dtheta of the signal of c: (a_h, b_h) -> (h b_h, -h a_h)."""
+        G = np.zeros((self.layout.n_x, self.layout.n_x))
+        for d in range(self.layout.n_dof):
+            for h in self.harmonics:
+                ia, ib = self.coef_index("a", h, d), self.coef_index("b", h, d)
+                G[ia, ib], G[ib, ia] = h, -h
+        return G
+
+    def shift_invariant(self, x: np.ndarray) -> np.ndarray:
+        """Time-shift-invariant features of a solution x = [coefficients, omega, param]:
+        z_{h,d} (conj(z_{h1,k}) / |z_{h1,k}|)^{h/h1} for every harmonic h and DOF d (k the phase
+        DOF), plus omega and the parameter; the same orbit with another phase gives the same vector."""
+        h1, k = self.harmonics[0], self.phase_dof
+        z1 = self.complex_amplitudes(x, h1)[k]
+        rot = np.conj(z1) / abs(z1) if abs(z1) > 0 else 1.0
+        feats = [self.complex_amplitudes(x, h) * rot ** (h / h1) for h in self.harmonics]
+        f = np.concatenate(feats)
+        return np.concatenate([f.real, f.imag, np.asarray(x[-2:], float)])
+
+    def data_value(self, pv: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
+        """Numeric data of :meth:`residual_function`: parameters, and the phase reference."""
+        pv = np.asarray(pv, float)
+        return np.concatenate([pv, np.asarray(x_ref, float)[: self.layout.n_x]]) if self.phase == "integral" else pv
 
     def continuation_problem(self, param: str):
         """The :class:`~casquealer.continuation.CasadiResidual` of :meth:`residual_function`,
         built once per model structure, HB settings and parameter (cached on the model)."""
         from .continuation import CasadiResidual
 
-        key = ("hb_problem", self.harmonics, self.constant, self.n_time, self.phase_dof, param)
+        key = ("hb_problem", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, param)
         cache = self.model._shared
         if key not in cache:
             x, d, r = self.residual_function(param)
@@ -308,7 +347,7 @@ class HarmonicBalance:
 
     def describe(self) -> dict:
         return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
-                "phase_dof": self.model.dof_names[self.phase_dof]}
+                "phase_dof": self.model.dof_names[self.phase_dof], "phase": self.phase}
 
 
 class _ParamView:

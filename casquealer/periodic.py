@@ -105,19 +105,36 @@ def _base_model(model: System, start: Any) -> System:
     return model
 
 
+def _mirror_guard(base: System, param: str, deviation, weights):
+    """Step acceptance: a step whose orbit turns against the previous one (its deviation from the
+    equilibrium anti-aligned) went through zero amplitude; that is genuine only across a Hopf
+    point of the equilibrium. Without one in the step's bracket it is a jump onto the
+    half-period-shifted copy of the branch, and the step is refused."""
+    from .linear import hopf_points
+
+    def accept(xk, xn):
+        if np.dot(weights * deviation(xn), deviation(xk)) >= 0:
+            return True
+        lo, hi = sorted((float(xk[-1]), float(xn[-1])))
+        pad = 1e-6 * max(1.0, abs(hi)) + (hi - lo)
+        return bool(hopf_points(base, param, (lo - pad, hi + pad), n=21))
+    return accept
+
+
 def _run(problem, x0, n_x, param_index, opt, weights, data, update_data, monitor, start_row, start_check,
-         from_hopf, direction):
+         from_hopf, direction, accept=None, invariant=None):
     """One continuation from a Hopf point (amplitude-fixed start, growing), or one/two from an orbit."""
     if direction not in (+1, -1, "both"):
         raise ParameterError(f"direction must be +1, -1 or 'both', got {direction!r}")
     if from_hopf:
         return [continue_curve(problem, x0, param_index, direction=+1, options=opt, weights=weights, data=data,
                                update_data=update_data, monitor=monitor(), start_row=start_row,
-                               start_check=start_check)]
+                               start_check=start_check, accept=accept)]
     runs = []
     for d in ((+1, -1) if direction == "both" else (direction,)):
         runs.append(continue_curve(problem, x0, param_index, direction=d, options=opt, weights=weights, data=data,
-                                   update_data=update_data, monitor=monitor(), start_check=start_check))
+                                   update_data=update_data, monitor=monitor(), start_check=start_check,
+                                   accept=accept, invariant=invariant))
         if runs[-1].closed:
             break
     return runs
@@ -274,7 +291,8 @@ def _returned_monitor(deviation: Callable[[np.ndarray], np.ndarray], weights: np
 # -- harmonic balance -------------------------------------------------------------------------------
 def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Sequence[int] = (1,),
                 bounds: tuple[float, float] | None = None, *, n_time: int | None = None,
-                constant: bool | None = None, phase_dof: str | None = None, direction: int | str = +1,
+                constant: bool | None = None, phase_dof: str | None = None, phase: str = "integral",
+                direction: int | str = +1,
                 ds: float = 0.02, ds_max: float = 2.0, max_steps: int = 2000, amplitude_bound: float | None = None,
                 start_amplitude: float = 1e-3, method: str = "arclength", solver: str = "newton",
                 tol: float = 1e-10, progress: bool | None = None, stability: bool = True) -> Branch:
@@ -296,6 +314,10 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
         E.g. ``[1]`` (the paper), ``[1, 3, 5]``, ``range(0, 8)``.
     bounds : (lo, hi), optional
         Parameter interval; the branch stops on its edges.
+    phase_dof, phase : optional
+        Phase condition (see :class:`~casquealer.hb.HarmonicBalance`): ``"integral"`` (default,
+        orthogonal to the previous point's time shift) or ``"dof"`` (sine coefficient of the
+        lowest harmonic of ``phase_dof`` = 0; default DOF: the largest one in the start).
     direction : +1, -1 or "both"
         For starts that are not Hopf points: direction of the parameter; "both" continues each
         way and joins the two halves (a closed branch is recognised either way).
@@ -325,7 +347,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
     if from_hopf:
         phi = start.eigenvector[: model.n_dof]
         k = phase_dof if phase_dof is not None else int(np.argmax(np.abs(phi)))
-        hb = HarmonicBalance(base, harmonics, constant, n_time, k)
+        hb = HarmonicBalance(base, harmonics, constant, n_time, k, phase)
         c0 = hb.from_mode(phi, start.omega, start_amplitude)
         omega0 = start.omega
     else:
@@ -333,7 +355,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
         Y, omega0 = _orbit_samples(start, max(256, 4 * hb0.n_time))
         q = Y[:, : model.n_dof]
         k = phase_dof if phase_dof is not None else int(np.argmax(np.abs(np.fft.rfft(q, axis=0)[1])))
-        hb = HarmonicBalance(base, harmonics, constant, n_time, k)
+        hb = HarmonicBalance(base, harmonics, constant, n_time, k, phase)
         c0 = hb.from_samples(q)
     problem = hb.continuation_problem(param)
     build_time = time.perf_counter() - t_build
@@ -355,27 +377,19 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
                     "solution near the guess")
         return None
 
-    def monitor_factory():
-        # the phase condition makes a_{h1,k} > 0 on the branch; a sign change means the branch went
-        # through zero amplitude, i.e. it met the equilibrium at a Hopf point (beyond it lies the
-        # half-period-shifted copy of the same branch)
-        state = {"prev": c0[i_amp]}
-
-        def monitor(x, k_):
-            if x[i_amp] <= 0 < state["prev"]:
-                return "returned to the equilibrium (Hopf point)"
-            state["prev"] = x[i_amp]
-            if amplitude_bound is not None and np.max(np.abs(hb.coefficients(x))) > amplitude_bound:
-                return f"amplitude above {amplitude_bound:g}"
-            return None
-        return monitor
+    # beyond a Hopf point lies the half-period-shifted copy of the branch: the coefficients turn
+    # against the previous point's
+    monitor_factory = _returned_monitor(lambda x: x[:-2], np.ones(n_x - 2), amplitude_bound,
+                                        lambda x: np.max(np.abs(x[:-2])))
+    pv = base.param_vector()
 
     opt = ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-7, max_steps=max_steps, bounds=bounds, newton_tol=tol,
                               method=method, solver=solver, progress=progress, label=f"HB {list(hb.harmonics)} in {param}",
                               close_tol=1e-4)
     t0 = time.perf_counter()
-    runs = _run(problem, x0, n_x, n_x - 1, opt, weights, base.param_vector(), None, monitor_factory,
-                start_row, start_check, from_hopf, direction)
+    runs = _run(problem, x0, n_x, n_x - 1, opt, weights, hb.data_value(pv, x0), lambda x: hb.data_value(pv, x),
+                monitor_factory, start_row, start_check, from_hopf, direction,
+                _mirror_guard(base, param, lambda x: x[:-2], np.ones(n_x - 2)), hb.shift_invariant)
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     returned = "returned to the equilibrium" in stop
@@ -414,7 +428,10 @@ def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBala
     t0 = time.perf_counter()
     opts = branch.meta["options"]
     if hb is None:
-        hb = HarmonicBalance(model, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"])
+        hb = HarmonicBalance(model, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"],
+                             opts.get("phase", "integral"))
+    if model.n_internal:
+        return _hb_branch_stability_nonsmooth(branch, model, hb, t0)
     results, hill, disagree = [], [], []
     for i, x in enumerate(branch.x):
         if i == len(branch) - 1 and branch.meta.get("ends_on_equilibrium"):
@@ -431,6 +448,60 @@ def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBala
         "stability_method": "Floquet multipliers: monodromy along the HB orbit (CVODES); Hill's method alongside",
         "hill_multipliers": {"re": hill.real.tolist(), "im": hill.imag.tolist()},
         "hill_disagreements": disagree, "floquet_time": time.perf_counter() - t0})
+
+
+def _hb_start_state(hb: HarmonicBalance, model: MechanicalModel, x: np.ndarray) -> np.ndarray:
+    """State [q, q', w] at t = 0 of an HB orbit of a model with hysteretic joints: the slider
+    positions from marching the joint over the HB deflection (as the AFT does)."""
+    from .jenkins import jenkins_force_samples
+
+    n = model.n_dof
+    _, q = hb.time_samples(x, 2048)
+    qd = hb.velocity_samples(x, x[-2], 2048)
+    a = model.numeric_matrices()["a"]
+    w = []
+    for j, att in enumerate(model.attachments):
+        u = q @ a[:, j]
+        kt, FR = model.param("kt"), model.param("FR")
+        F = jenkins_force_samples(u, kt, FR)
+        w.append(u[0] - F[0] / kt)
+    return np.concatenate([q[0], qd[0], w])[: model.n_states] if n else np.zeros(model.n_states)
+
+
+def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: HarmonicBalance, t0: float) -> Branch:
+    """Stability of an HB branch of a model with hysteretic (Jenkins) joints.
+
+    The vector field jumps where a joint starts to slip, so the variational equations along the
+    HB orbit are not defined. Each point's HB orbit is the start of an event-driven shooting
+    (:func:`casquealer.jenkins.event_driven_orbit`); the verdict is that of the true orbit it
+    converges to, from the saltation-matrix monodromy. The x amplitude of that orbit and its
+    period are stored beside the HB values (``meta["event_driven"]``) so the HB truncation
+    error can be read off; a point whose shooting fails gets no verdict.
+    """
+    from .floquet import FloquetResult
+    from .jenkins import event_driven_orbit
+
+    results, ed = [], []
+    for i, x in enumerate(branch.x):
+        if i == len(branch) - 1 and branch.meta.get("ends_on_equilibrium"):
+            results.append(None)
+            ed.append(None)
+            continue
+        m = model.with_params(**{branch.param_name: x[-1]})
+        try:
+            orb = event_driven_orbit(m, _hb_start_state(hb, m, x), 2 * np.pi / x[-2])
+        except Exception as exc:  # noqa: BLE001 - reported per point, the branch keeps its HB data
+            results.append(None)
+            ed.append({"error": f"{type(exc).__name__}: {exc}"[:200]})
+            continue
+        res = FloquetResult.from_monodromy(orb.floquet.monodromy, "event-driven saltation monodromy")
+        results.append(res)
+        ed.append({"period": float(orb.T), "x_amp_peak": float(orb.amplitude("x")),
+                   "n_zero": int(orb.floquet.n_zero), "neutral": len(orb.floquet.neutral)})
+    return _attach_stability(branch, results, {
+        "stability_method": "Floquet multipliers of the event-driven orbit shot from each HB point (saltation "
+                            "matrices at stick/slip switches)",
+        "event_driven": ed, "floquet_time": time.perf_counter() - t0})
 
 
 # -- collocation ------------------------------------------------------------------------------------
@@ -513,7 +584,8 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
                               label=f"collocation N={ntst} m={ncol} in {param}", close_tol=1e-4)
     t0 = time.perf_counter()
     runs = _run(problem, x0, n_x, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
-                monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction)
+                monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction,
+                _mirror_guard(base, param, deviation, weights[:nY]) if from_hopf else None)
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     returned = "returned to the equilibrium" in stop

@@ -153,6 +153,16 @@ def test_mu_branch_paper_fig4(mu_branches):
     assert b1.param[-1] == pytest.approx(1.0)
 
 
+def same_orbit(hb, c1, c2, rel=1e-6):
+    """Two coefficient vectors describe the same orbit up to a time shift (phase-invariant check:
+    amplitudes of every harmonic of every DOF, and the phase differences between DOFs)."""
+    for h in hb.harmonics:
+        z1, z2 = hb.complex_amplitudes(c1, h), hb.complex_amplitudes(c2, h)
+        np.testing.assert_allclose(np.abs(z1), np.abs(z2), atol=rel * np.abs(z2).max())
+        k = int(np.argmax(np.abs(z2)))
+        np.testing.assert_allclose(z1 * np.conj(z1[k]), z2 * np.conj(z2[k]), atol=rel * np.abs(z2).max() ** 2)
+
+
 def _closure_at(poly, br, i, eigenvalue):
     x = br.x[i]
     m = poly.with_params(kx=x[-1])
@@ -169,13 +179,13 @@ def test_paper_closure_agrees_on_hb1(kx_branch, poly):
     for i in (3, 10, 60, near_upper_hopf):
         x, sol = _closure_at(poly, br, i, "max")
         assert sol["f1_norm"] < 1e-9 and abs(sol["f2"]) < 1e-9
-        np.testing.assert_allclose(sol["coefficients"], x[:-2], atol=1e-6 * np.abs(x[:-2]).max())
+        same_orbit(HarmonicBalance(poly, [1]), sol["coefficients"], x[:-2], rel=1e-5)
         assert sol["omega"] == pytest.approx(x[-2], rel=1e-9)
     # ... and with the orbit's own eigenvalue in f2 everywhere on the branch
     for i in range(20, len(br) - 1, 60):
         x, sol = _closure_at(poly, br, i, "orbit")
         assert sol["f1_norm"] < 1e-9
-        np.testing.assert_allclose(sol["coefficients"], x[:-2], atol=1e-6 * np.abs(x[:-2]).max())
+        same_orbit(HarmonicBalance(poly, [1]), sol["coefficients"], x[:-2])
 
 
 def test_paper_closure_literal_max_fails_mid_branch(kx_branch, poly):
