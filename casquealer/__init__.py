@@ -16,5 +16,6 @@ from .collocation import Collocation, CollocationProblem, adapt_mesh, periodic_o
 from .floquet import FloquetResult, MultiplierCrossing, classify_multiplier_crossing, floquet_multipliers
 from .simulate import orbit_from_samples, simulate, steady_state_orbit
 from .bifurcation import StabilityChange, confirm_by_simulation, locate_stability_changes, switch_branch
+from .discovery import find_periodic_orbits
 
 __version__ = "0.1.0"

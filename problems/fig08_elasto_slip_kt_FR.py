@@ -1,0 +1,92 @@
+"""Paper Fig. 8: elasto-slip (hysteretic Jenkins) joint, bifurcation diagrams in kt (a) and FR (b).
+
+(a) kt from 0.3 to 200 (log axis), kx = 11: the Hopf point near kt = 4 is subcritical and turns at
+a fold near kt = 1 into a stable branch of nearly constant amplitude; from the Hopf point near
+kt = 32 an unstable small-amplitude branch runs on to kt -> infinity, parallel to the stable one
+(bifurcation from infinity). (b) at kt = 60, the amplitudes of both orbits are proportional to FR.
+HB {1} as the paper used; stability from the event-driven orbit shot from each HB point
+(saltation matrices), whose amplitude is the more accurate answer.
+"""
+
+import numpy as np
+
+import matplotlib.pyplot as plt
+
+from casquealer import BrakeModel, continue_hb, hopf_points
+from casquealer.discovery import find_periodic_orbits
+from casquealer.jenkins import event_driven_orbit
+from casquealer.plotting import draw_branch, label, save_figure
+from casquealer.study import Comparison, Study, StudyResult
+
+KT_BOUNDS = (0.3, 200.0)
+FR_BOUNDS = (0.5, 10.0)
+
+
+def run(out, quick=False):
+    model = BrakeModel.paper("elasto-slip")
+    hps = hopf_points(model, "kt", KT_BOUNDS, n=2001)
+    kt_branches = [continue_hb(model, "kt", hp, harmonics=[1], bounds=KT_BOUNDS, stability=not quick)
+                   for hp in hps]
+    m60 = model.with_params(kt=60.0)
+    orbits = find_periodic_orbits(m60, n_starts=4 if quick else 8, seed=1)
+    big = orbits[0]
+    fr_big = continue_hb(m60, "FR", big, harmonics=[1], bounds=FR_BOUNDS, direction="both", stability=False)
+    # the unstable small orbit at kt = 60 (not reached by simulation): take it from the kt branch
+    low = kt_branches[1]
+    i60 = int(np.argmin(np.abs(low.param - 60.0)))
+    from casquealer.hb import HarmonicBalance
+    hb = HarmonicBalance(model.with_params(kt=float(low.param[i60])), [1], phase_dof=low.meta["options"]["phase_dof"])
+    th, q = hb.time_samples(low.x[i60], 256)
+    t = th / low.omega[i60]
+    small = continue_hb(model.with_params(kt=float(low.param[i60])), "FR", (np.append(t, 2 * np.pi / low.omega[i60]),
+                        np.vstack([q, q[:1]])), harmonics=[1], bounds=FR_BOUNDS, direction="both", stability=False)
+
+    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(13, 4.6))
+    for br in kt_branches:
+        draw_branch(ax_a, br, "x", "peak")
+    ax_a.set_xscale("log")
+    ax_a.set_xlabel(label("kt"))
+    ax_a.set_ylabel("$x_{amp}$ [mm] (half peak-to-peak)")
+    ax_a.set_title("a) kt as parameter (Floquet: stable solid, unstable dashed)")
+    for br, lab in ((fr_big, "stable orbit"), (small, "unstable orbit")):
+        o = np.argsort(br.param)
+        ax_b.plot(br.param[o], br.amplitude("x", "peak")[o], "-" if lab.startswith("stable") else "--", label=lab)
+    ax_b.set_xlabel(label("FR"))
+    ax_b.set_ylabel("$x_{amp}$ [mm] (half peak-to-peak)")
+    ax_b.set_title("b) FR as parameter, kt = 60")
+    ax_b.legend()
+    files = [str(save_figure(fig, out / "fig08.png", pdf=True))]
+    for tag, br in (("kt_low", kt_branches[0]), ("kt_high", kt_branches[1]), ("FR_stable", fr_big), ("FR_unstable", small)):
+        files.append(str(br.save(out / f"fig08_{tag}.json")))
+        files.append(str(br.save(out / f"fig08_{tag}.csv")))
+
+    comps = [Comparison("Hopf point kt (lower)", 4.0, hps[0].value, 0.5, "linear stability (stuck joint)", "paper: 'around'"),
+             Comparison("Hopf point kt (upper)", 32.0, hps[1].value, 0.5, "linear stability (stuck joint)", "paper: 'around'")]
+    low_folds = [f.value for f in kt_branches[0].folds if abs(f.value - hps[0].value) > 1e-3]
+    if low_folds:
+        comps.append(Comparison("fold point kt (lower branch)", 1.0, low_folds[0], 0.5, "HB {1}, fold located",
+                                "paper: 'at around kt = 1'"))
+    lines = [br.summary() for br in kt_branches]
+    lines += [f"criticality at the Hopf points: {[br.special[0].info.get('criticality') for br in kt_branches]}"]
+    for br in kt_branches:
+        if br.stable is not None:
+            lines.append("  stability changes: " + "; ".join(f"{c['kind']} near kt = {c['param']:.4f}"
+                                                            for c in br.meta["stability_changes"]))
+    # amplitude proportional to FR: linear fit through the origin
+    for name, br in (("stable", fr_big), ("unstable", small)):
+        a, f = br.amplitude("x", "peak"), br.param
+        slope = float(np.dot(a, f) / np.dot(f, f))
+        dev = float(np.max(np.abs(a - slope * f)) / np.max(a))
+        lines.append(f"FR branch ({name} orbit, kt = 60): x_amp = {slope:.6f} * FR, largest deviation from the "
+                     f"line {dev:.2e} of the amplitude")
+        comps.append(Comparison(f"x_amp / FR proportionality, {name} orbit (max relative deviation from a line "
+                                f"through 0)", 0.0, dev, 1e-6, "HB {1} continuation in FR",
+                                "the model is positively homogeneous in (q, FR)"))
+    ed = event_driven_orbit(m60, big(0.0), big.period)
+    hb_at5 = float(np.interp(5.0, np.sort(fr_big.param), fr_big.amplitude("x", "peak")[np.argsort(fr_big.param)]))
+    lines.append(f"kt = 60, FR = 5: event-driven orbit x_amp = {ed.amplitude('x'):.5f}, T = {ed.T:.6f}; HB {{1}} "
+                 f"x_amp = {hb_at5:.5f} (difference {abs(hb_at5 - ed.amplitude('x')) / ed.amplitude('x'):.2e})")
+    return StudyResult("fig08", files, comps, "\n".join(lines))
+
+
+PROBLEM = Study("fig08", "Fig. 8: elasto-slip joint, kt and FR as parameters", run)

@@ -1,0 +1,57 @@
+"""Paper Fig. 10: the detached branch (isola) in kx at kt = 60, elasto-slip (hysteretic) joint.
+
+The equilibrium is linearly stable for every kx in [3, 50] (no Hopf point), yet a closed branch of
+periodic solutions exists between folds near kx = 7 and kx = 33, its stable part with large
+amplitudes (and a resonance in x near kx = ky = 20), its unstable part small. Found as the paper
+does: simulation from random initial conditions (event-driven, reproducible by seed), the periodic
+state decomposed into Fourier coefficients as the HB start, continued until the branch closes.
+"""
+
+import numpy as np
+
+import matplotlib.pyplot as plt
+
+from casquealer import BrakeModel, continue_hb, hopf_points
+from casquealer.discovery import find_periodic_orbits
+from casquealer.plotting import draw_branch, label, save_figure
+from casquealer.study import Comparison, Study, StudyResult
+
+BOUNDS = (3.0, 50.0)
+
+
+def run(out, quick=False):
+    model = BrakeModel.paper("elasto-slip").with_params(kt=60.0)
+    hps = hopf_points(model, "kx", BOUNDS)
+    orbits = find_periodic_orbits(model, n_starts=4 if quick else 12, seed=1)
+    if not orbits:
+        raise RuntimeError("no periodic state reached by simulation")
+    br = continue_hb(model, "kx", orbits[0], harmonics=[1], bounds=BOUNDS, direction=1, ds_max=50.0,
+                     max_steps=3000, stability=not quick)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    for ax, dof in zip(axes, ("x", "y", "z")):
+        draw_branch(ax, br, dof, "peak")
+        ax.set_yscale("log")
+        ax.set_xlabel(label("kx"))
+        ax.set_ylabel(f"${dof}_{{amp}}$ [mm] (half peak-to-peak)")
+        ax.set_title(f"{dof} amplitude, kt = 60")
+    fig.suptitle("Fig. 10: isola (the equilibrium is linearly stable on the whole range)")
+    files = [str(save_figure(fig, out / "fig10.png", pdf=True)), str(br.save(out / "fig10_isola.json")),
+             str(br.save(out / "fig10_isola.csv"))]
+    folds = sorted(f.value for f in br.folds)
+    comps = [Comparison("Hopf points for kx in [3, 50] at kt = 60 (count)", 0, len(hps), 0, "linear stability")]
+    if len(folds) == 2:
+        comps += [Comparison("isola fold point kx (lower)", 7.0, folds[0], 0.5, "HB {1}, closed branch", "paper: 'kx = 7'"),
+                  Comparison("isola fold point kx (upper)", 33.0, folds[1], 0.5, "HB {1}, closed branch", "paper: 'kx = 33'")]
+    imax = int(np.argmax(br.amplitude("x", "peak")))
+    lines = [br.summary(), f"closed: {br.closed}",
+             f"periodic states found by simulation: {[(round(o.period, 6), round(o.amplitude('x', 'peak'), 4)) for o in orbits]} "
+             f"(outcomes {orbits[0].info['outcomes']})",
+             f"largest x amplitude {br.amplitude('x', 'peak')[imax]:.1f} mm at kx = {br.param[imax]:.4f} (resonance "
+             f"near kx = ky = 20)"]
+    if br.stable is not None:
+        lines.append("stability changes (event-driven saltation multipliers): "
+                     + "; ".join(f"{c['kind']} near kx = {c['param']:.4f}" for c in br.meta["stability_changes"]))
+    return StudyResult("fig10", files, comps, "\n".join(lines))
+
+
+PROBLEM = Study("fig10", "Fig. 10: isola in kx at kt = 60 (elasto-slip joint)", run)
