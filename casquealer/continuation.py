@@ -493,7 +493,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         # fold: tangent's parameter component changes sign (not on a segment where the parameter
         # is constant to round-off, e.g. a linear joint's vertical branch)
         vertical = max(abs(t_new[param_index]), abs(t_k[param_index])) * math.sqrt(w[param_index]) < 1e-9
-        if opt.detect_folds and not natural and not vertical and t_new[param_index] * t_k[param_index] < 0:
+        if opt.detect_folds and not natural and not vertical and not corner and t_new[param_index] * t_k[param_index] < 0:
             sp_ = _locate_fold(problem, data, x_k, t_k, x_new, t_new, param_index, w, opt)
             if sp_ is not None:
                 sp_.index = len(X) - 1

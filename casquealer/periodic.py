@@ -214,6 +214,16 @@ def _assemble(method: str, param: str, base: System, X, stats, datas, special, s
         f, pk, strain[i] = measure(x)
         for j, d in enumerate(dofs):
             amps["first"][d][i], amps["peak"][d][i] = f[j], pk[j]
+    # a "fold" at zero amplitude next to a Hopf point is the vertex of the branch's parabola
+    # p - p_H ~ c eps^2 there, i.e. the Hopf point itself: not a fold of periodic orbits
+    hopf_values = [s.value for s in special if s.kind == "hopf"]
+    amp_max = max((float(np.max(np.abs(measure(x)[0]))) for x in X[:: max(1, len(X) // 20)]), default=1.0)
+
+    def at_hopf(s):
+        return s.kind == "fold" and any(abs(s.value - v) < 1e-6 * max(1.0, abs(v)) for v in hopf_values) and \
+            float(np.max(np.abs(measure(s.x)[0]))) < 1e-2 * amp_max
+
+    special = [s for s in special if not at_hopf(s)]
     for s in special:
         f, pk, _ = measure(s.x)
         s.info["amplitudes"] = {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}
