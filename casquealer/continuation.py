@@ -531,7 +531,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         else:
             dist = float(np.linalg.norm(invariant(x_new) - inv0))
             d_prev = float(np.linalg.norm(invariant(x_k) - inv0))
-            near = dist < max(opt.close_tol, 0.5 * ds) or (dist + d_prev < 1.5 * ds and len(X) > 10)
+            near = len(X) > 10 and (dist < max(opt.close_tol, 0.5 * ds) or dist + d_prev < 1.5 * ds)
         max_dist = max(max_dist, dist)
         if len(X) > 3 and max_dist > 10 * opt.close_tol and near:
             closed, stop_reason = True, "closed"

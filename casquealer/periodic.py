@@ -121,6 +121,13 @@ def _mirror_guard(base: System, param: str, deviation, weights):
     return accept
 
 
+def _weighted_invariant(hb: HarmonicBalance, x: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """HB time-shift invariant with omega and the parameter weighted as in the arclength norm."""
+    v = hb.shift_invariant(x)
+    v[-2:] *= np.sqrt(weights[-2:])
+    return v
+
+
 def _run(problem, x0, n_x, param_index, opt, weights, data, update_data, monitor, start_row, start_check,
          from_hopf, direction, accept=None, invariant=None):
     """One continuation from a Hopf point (amplitude-fixed start, growing), or one/two from an orbit."""
@@ -399,7 +406,8 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
     t0 = time.perf_counter()
     runs = _run(problem, x0, n_x, n_x - 1, opt, weights, hb.data_value(pv, x0), lambda x: hb.data_value(pv, x),
                 monitor_factory, start_row, start_check, from_hopf, direction,
-                _mirror_guard(base, param, lambda x: x[:-2], np.ones(n_x - 2)), hb.shift_invariant)
+                _mirror_guard(base, param, lambda x: x[:-2], np.ones(n_x - 2)),
+                lambda x: _weighted_invariant(hb, x, weights))
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     returned = "returned to the equilibrium" in stop

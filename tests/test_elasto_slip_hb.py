@@ -46,3 +46,29 @@ def test_aft_matches_describing_function(elasto):
         F1 = 2 * np.mean(f * np.exp(-1j * th))
         df = describing_function(A, 10.0, 5.0, "hysteretic")
         assert abs(F1 - df.F1) < 5e-3 * abs(df.F1)
+
+
+def test_isola_at_kt60_paper_fig10(elasto):
+    # paper Sec. 3.2 / Fig. 10: at kt = 60 no Hopf point for kx in [3, 50], yet a closed branch of
+    # periodic solutions with folds near kx = 7 and 33, found from a simulated steady state
+    m = elasto.with_params(kt=60.0)
+    assert cq.hopf_points(m, "kx", (3.0, 50.0)) == []
+    orbits = cq.find_periodic_orbits(m, n_starts=3, seed=1)
+    assert orbits and orbits[0].amplitude("x", "peak") == pytest.approx(72.6588, rel=1e-4)  # event-driven value
+    br = cq.continue_hb(m, "kx", orbits[0], harmonics=[1], bounds=(3.0, 50.0), ds_max=50.0, max_steps=3000,
+                        stability=False)
+    assert br.closed
+    folds = sorted(f.value for f in br.folds)
+    assert len(folds) == 2 and abs(folds[0] - 7.0) < 0.5 and abs(folds[1] - 33.0) < 0.5
+    # the resonance in x near kx = ky = 20 on the large-amplitude part
+    imax = int(np.argmax(br.amplitude("x")))
+    assert abs(br.param[imax] - 20.0) < 0.1
+
+
+def test_amplitude_proportional_to_FR(elasto):
+    # positive homogeneity in (q, FR): the HB branch in FR is a straight line through 0
+    m = elasto.with_params(kt=60.0)
+    orbit = cq.find_periodic_orbits(m, n_starts=3, seed=1)[0]
+    br = cq.continue_hb(m, "FR", orbit, harmonics=[1], bounds=(1.0, 8.0), direction="both", stability=False)
+    a, f = br.amplitude("x", "peak"), br.param
+    np.testing.assert_allclose(a / f, a[0] / f[0], rtol=1e-8)
