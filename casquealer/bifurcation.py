@@ -37,7 +37,8 @@ from .continuation import ContinuationOptions, _correct, continue_curve
 from .errors import CasquealerError
 from .floquet import FloquetResult
 
-__all__ = ["StabilityChange", "locate_stability_changes", "confirm_by_simulation", "switch_branch"]
+__all__ = ["StabilityChange", "locate_stability_changes", "confirm_by_simulation", "switch_branch",
+           "branch_monodromy"]
 
 
 @dataclass
@@ -230,9 +231,93 @@ def branch_monodromy(col, x: np.ndarray) -> np.ndarray:
     return problem.monodromy(J)
 
 
+def _doubled_guess(col, x_pd: np.ndarray, h: float):
+    """Orbit of period 2T through a period-doubling point: y(2s mod 1) + h delta(s), with
+    delta(s) = Phi(2s) v on the first half and -Phi(2s - 1) v on the second (v: the Floquet
+    eigenvector of the multiplier -1, Phi the variational flow along the orbit), which is
+    continuous and 2T-periodic because Phi(1) v = -v."""
+    from scipy.integrate import solve_ivp
+
+    from .orbit import PeriodicOrbit
+
+    orbit = col.orbit(x_pd)
+    sysx = orbit.system
+    M = branch_monodromy(col, x_pd)
+    mu, V = np.linalg.eig(M)
+    k = int(np.argmin(np.abs(mu + 1.0)))
+    v = np.real(V[:, k])
+    v /= np.linalg.norm(v)
+    T = orbit.period
+    Jf = sysx.rhs_jacobian
+    pv = sysx.param_vector()
+
+    def rhs(tau, d):
+        return T * (np.asarray(Jf(orbit(tau), pv)) @ d)
+
+    tau = np.linspace(0.0, 1.0, 401)
+    sol = solve_ivp(rhs, (0.0, 1.0), v, t_eval=tau, rtol=1e-10, atol=1e-12, method="DOP853")
+    D = sol.y.T                                   # Phi(tau) v, D[-1] ~ -v
+    Yo = orbit(tau)
+    s = np.r_[0.5 * tau[:-1], 0.5 + 0.5 * tau]
+    Y2 = np.vstack([Yo[:-1], Yo]) + h * np.vstack([D[:-1], -D])
+    scale = float(np.max(np.ptp(Yo, axis=0)))
+    Y2 = np.vstack([Yo[:-1], Yo]) + h * scale * np.vstack([D[:-1], -D])
+    guess = PeriodicOrbit(sysx, s, Y2, 2 * T, "period-doubling guess", {"pd_multiplier": complex(mu[k])})
+    base_doubled = PeriodicOrbit(sysx, s, np.vstack([Yo[:-1], Yo]), 2 * T, "primary orbit traversed twice", {})
+    return guess, base_doubled
+
+
+def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max):
+    """The period-2 branch born at a period doubling, by collocation on 2 ntst intervals."""
+    from .collocation import Collocation
+    from .periodic import _assemble, _attach_stability, _merge, signal_measures
+
+    opts = branch.meta["options"]
+    base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
+    col = Collocation(base, opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
+    guess, twice = _doubled_guess(col, change.x, h)
+    col2 = Collocation(base, 2 * opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
+    problem = col2.problem()
+    x_twice = col2.pack(twice)
+    x_twice[-1] = change.x[-1]
+    x0 = col2.pack(guess)
+    x0[-1] = change.x[-1]
+    v = x0 - x_twice
+    v[-2:] = 0.0
+    v /= np.linalg.norm(v)
+    w = col2.weights(1.0)
+    lo_hi = bounds or (float(branch.param.min()), float(branch.param.max()))
+    opt = ContinuationOptions(ds=h, ds_max=ds_max, ds_min=1e-8, max_steps=max_steps, bounds=lo_hi, newton_tol=1e-10,
+                              label=f"period-2 branch from PD {branch.param_name} = {change.value:.6g}", close_tol=1e-5)
+    data = col2.data_value(x_twice)
+    runs = [continue_curve(problem, x0, col2.param_index, direction=+1, options=opt, weights=w, data=data,
+                           update_data=col2.update_data, start_row=v)]
+    X, stats, datas, special, stop, closed = _merge(runs)
+    ndof = getattr(base, "n_dof", base.n_states)
+    nY = col2.n_y
+
+    def measure(x):
+        _, Y = col2.orbit(x).sample(1024)
+        return signal_measures(Y[:, :ndof], None)
+
+    meta = {"options": dict(opts, ntst=2 * opts["ntst"]), "origin": {"period_doubling": change.value, "h": h}}
+    br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,
+                   lambda x: 2 * np.pi / x[nY], meta, False, None, False, None)
+    results = []
+    for x, d in zip(br.x, datas):
+        _, Jx = problem.evaluate(x, d)
+        results.append(FloquetResult.from_monodromy(problem.monodromy(Jx), "condensation"))
+    return _attach_stability(br, results, {"stability_method": "Floquet multipliers: condensation"})
+
+
 def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-2, max_steps: int = 400,
                   bounds: tuple | None = None, ds_max: float = 0.5, stop_near: list | None = None) -> Branch:
-    """Continue the branch that bifurcates at a located branch point.
+    """Continue the branch that bifurcates at a located branch point or period doubling.
+
+    At a period doubling the new branch has twice the period: its first orbit is the primary
+    orbit traversed twice plus ``h`` (relative to the orbit size) times the Floquet mode of the
+    multiplier -1 (:func:`_doubled_guess`), solved by collocation on twice the intervals on the
+    hyperplane through that guess, and continued from there.
 
     The collocation Jacobian J (n-1 x n) at a branch point has a two-dimensional null space; one
     direction is the primary branch's tangent, the other (orthogonal to it, from the SVD of J)
@@ -244,8 +329,10 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
     from .collocation import Collocation
     from .periodic import _assemble, _merge, signal_measures
 
+    if change.kind == "period_doubling":
+        return _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max)
     if change.kind != "branch_point":
-        raise CasquealerError(f"switch_branch needs a branch point, got {change.kind}")
+        raise CasquealerError(f"switch_branch needs a branch point or a period doubling, got {change.kind}")
     opts = branch.meta["options"]
     base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
     col = Collocation(base, opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)

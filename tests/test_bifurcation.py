@@ -58,3 +58,25 @@ def test_switch_to_the_symmetry_broken_branch(upper, poly):
     x_prim = br.x[len(br) // 2]
     _, Yp = col.orbit(x_prim).sample(256)
     assert np.abs(Yp[:128] + Yp[128:]).max() < 1e-6 * np.abs(Yp).max()
+
+
+def test_period_doubling_located_and_switched_rossler():
+    # Rossler (a = b = 0.2): the period-1 orbit loses stability at a period doubling near
+    # c = 2.8324 (Floquet multiplier -1); the period-2 branch it creates is stable beyond it, with
+    # twice the period, and agrees with a simulated steady state at c = 3.5
+    ros = cq.FirstOrderSystem(lambda y, p: [-y[1] - y[2], y[0] + p.a * y[1], p.b + y[2] * (y[0] - p.c)],
+                              states=["x", "y", "z"], params={"a": 0.2, "b": 0.2, "c": 2.5})
+    start = cq.steady_state_orbit(ros, [1.0, 1.0, 0.0])
+    br = cq.continue_collocation(ros, "c", start, ntst=40, ncol=4, bounds=(2.5, 3.5), ds_max=0.2)
+    changes = locate_stability_changes(br, ros)
+    assert [c.kind for c in changes] == ["period_doubling"]
+    pd = changes[0]
+    assert abs(pd.value - 2.8324) < 2e-3
+    assert np.min(np.abs(pd.multipliers + 1.0)) < 1e-6
+    two = switch_branch(br, ros, pd, h=0.01, bounds=(2.5, 3.6), max_steps=60)
+    T1 = br.period[pd.between[0]]
+    assert two.period[0] == pytest.approx(2 * T1, rel=1e-3)
+    i = int(np.argmin(np.abs(two.param - 3.5)))
+    sim = cq.steady_state_orbit(ros.with_params(c=float(two.param[i])), [1.0, 1.0, 0.0])
+    assert sim.period == pytest.approx(two.period[i], rel=1e-6)
+    assert two.stable[i]
