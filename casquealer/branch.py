@@ -119,6 +119,12 @@ class Branch:
             raise CasquealerError(f"unknown DOF {dof!r}; choose one of {', '.join(self.amplitudes[kind])}")
         return self.amplitudes[kind][dof]
 
+    def orbit(self, i: int, model):
+        """The periodic orbit at point ``i`` (:func:`casquealer.periodic.branch_orbit`)."""
+        from .periodic import branch_orbit
+
+        return branch_orbit(self, model, i)
+
     @property
     def folds(self) -> list[BranchPoint]:
         return [s for s in self.special if s.kind == "fold"]

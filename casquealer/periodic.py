@@ -30,7 +30,7 @@ from .linear import HopfPoint
 from .mechanical import MechanicalModel
 from .system import System
 
-__all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures"]
+__all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures", "branch_orbit"]
 
 N_MEASURE = 512  # uniform samples per period for the amplitude measures
 
@@ -303,6 +303,45 @@ def _returned_monitor(deviation: Callable[[np.ndarray], np.ndarray], weights: np
             return None
         return monitor
     return make
+
+
+def branch_orbit(branch: Branch, model: System, i: int):
+    """The periodic orbit at point ``i`` of a branch as a :class:`~casquealer.orbit.PeriodicOrbit`
+    (full first-order state; an HB orbit is its Fourier series, evaluated exactly), e.g. to start
+    collocation from an HB solution or to simulate from it."""
+    from .orbit import PeriodicOrbit
+
+    x = branch.x[i]
+    m = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name},
+                          **{branch.param_name: float(branch.param[i])})
+    opts = branch.meta["options"]
+    if branch.meta["method"] == "collocation":
+        from .collocation import Collocation
+
+        col = Collocation(m, opts["ntst"], opts["ncol"], opts.get("scheme", "gauss"), param=branch.param_name)
+        return col.orbit(x)
+    hb = HarmonicBalance(m, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"],
+                         opts.get("phase", "integral"))
+    omega = float(x[-2])
+
+    def state(tau):
+        tau = np.atleast_1d(np.asarray(tau, float))
+        th = 2 * np.pi * tau
+        X = hb.coefficients(x)
+        q = np.tile(X[0], (len(tau), 1)) if hb.constant else np.zeros((len(tau), m.n_dof))
+        qd = np.zeros_like(q)
+        j = 1 if hb.constant else 0
+        for h in hb.harmonics:
+            c, s_ = np.cos(h * th)[:, None], np.sin(h * th)[:, None]
+            q = q + c * X[j] + s_ * X[j + 1]
+            qd = qd + h * omega * (-s_ * X[j] + c * X[j + 1])
+            j += 2
+        extra = np.zeros((len(tau), m.n_states - 2 * m.n_dof))
+        return np.hstack([q, qd, extra])
+
+    tau = np.linspace(0.0, 1.0, 257)
+    return PeriodicOrbit(m, tau, state(tau), 2 * np.pi / omega, "hb", {"harmonics": list(hb.harmonics)},
+                         interpolant=lambda t: state(t) if np.ndim(t) else state(t)[0])
 
 
 # -- harmonic balance -------------------------------------------------------------------------------

@@ -75,3 +75,17 @@ def test_collocation_branch_from_simulated_orbit(poly):
     assert br.stable.all()
     j = int(np.argmin(np.abs(br.param - 20.0)))
     assert br.amplitude("x")[j] == pytest.approx(orbit.amplitude("x"), rel=1e-5)
+
+
+def test_collocation_started_from_an_hb_solution(poly):
+    # initial orbit for collocation from an HB {1,3,5} point: same orbit to the HB truncation error
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    hb = cq.continue_hb(poly, "kx", start=hp, harmonics=[1, 3, 5], bounds=(3.0, 40.0), stability=False)
+    i = int(np.argmin(np.abs(hb.param - 15.0) + 100 * (np.arange(len(hb)) < 150)))
+    orbit = hb.orbit(i, poly)
+    assert orbit.period == pytest.approx(2 * np.pi / hb.omega[i])
+    col = cq.periodic_orbit(poly.with_params(kx=float(hb.param[i])), orbit, ntst=30)
+    assert col.period == pytest.approx(orbit.period, rel=1e-4)
+    assert col.amplitude("x") == pytest.approx(hb.amplitude("x")[i], rel=1e-3)
+    br = cq.continue_collocation(poly, "kx", orbit, ntst=30, bounds=(14.0, 16.0), direction="both", stability=False)
+    assert br.param.min() == pytest.approx(14.0) and br.param.max() == pytest.approx(16.0)
