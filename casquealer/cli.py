@@ -117,14 +117,19 @@ def cmd_branch(args) -> int:
     return 0
 
 
-def _run_studies(studies, out: Path, quick: bool) -> int:
+def _run_studies(studies, out: Path, quick: bool, report: bool = False) -> int:
     failed = 0
     t_all = time.perf_counter()
+    results = []
+    log = []
     for st in studies:
         print(f"[{st.name}] {st.title} ...", flush=True)
         res = st.execute(out / st.name, quick)
+        results.append(res)
         status = "FAILED: " + res.error if res.error else "ok"
-        print(f"[{st.name}] {status} ({res.elapsed:.1f} s)", flush=True)
+        line = f"[{st.name}] {status} ({res.elapsed:.1f} s)"
+        print(line, flush=True)
+        log.append(line)
         if res.error:
             failed += 1
             continue
@@ -132,8 +137,15 @@ def _run_studies(studies, out: Path, quick: bool) -> int:
             flag = "ok " if c.ok else "OFF"
             print(f"    {flag} {c.quantity}: paper {c.paper:g}, computed {c.computed:.6g} "
                   f"(diff {c.difference:+.3g}, tol {c.tolerance:g})")
-    print(f"{len(studies) - failed}/{len(studies)} studies succeeded in {time.perf_counter() - t_all:.1f} s; "
-          f"results in {out}")
+    wall = time.perf_counter() - t_all
+    print(f"{len(studies) - failed}/{len(studies)} studies succeeded in {wall:.1f} s; results in {out}")
+    if report:
+        from .reproduction import write_report
+
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "log.txt").write_text("\n".join(log + [f"total {wall:.1f} s"]) + "\n")
+        md, html_path = write_report(studies, results, out, quick, wall)
+        print(f"report: {md} and {html_path}")
     return 1 if failed else 0
 
 
@@ -157,7 +169,7 @@ def cmd_reproduce(args) -> int:
                                   f"{', '.join(s.name for s in studies)}")
         studies = [s for s in studies if s.name in wanted]
     out = args.out or DEFAULT_OUT / "reproduce"
-    return _run_studies(studies, out, args.quick)
+    return _run_studies(studies, out, args.quick, report=True)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -58,6 +58,11 @@ def test_reproduce_quick_linear_studies(tmp_path, capsys):
     assert "OFF" not in out
     for name in ("fig02/fig02.png", "fig02/fig02.pdf", "fig03/fig03.png", "fig02/fig02.json"):
         assert (tmp_path / name).stat().st_size > 1000
+    report = (tmp_path / "report.md").read_text()
+    row = [ln for ln in report.splitlines() if "mu_HP" in ln][0]
+    assert "| 0.45 | 0.450193 |" in row and "| yes |" in row
+    assert "fig02/fig02.png" in report
+    assert "data:image/png;base64," in (tmp_path / "report.html").read_text()
 
 
 def test_branch_cli_writes_branch_with_folds(tmp_path, capsys):
