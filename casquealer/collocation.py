@@ -37,23 +37,42 @@ of n states: the value of state s at node k of interval i is ``x[(i*(m+1) + k)*n
 of the continuation form is ``[Yref (same layout as Y), the other parameters (in
 System.param_names order without the free one), h (N interval lengths)]``.
 
-The residual is built symbolically once per (system structure, ntst, ncol, scheme) and cached
-in ``system._shared`` (shared by all parameter variants of a model): parameters, the
+What evaluates the residual is built once per (system structure, ntst, ncol, scheme) and
+cached in ``system._shared`` (shared by all parameter variants of a model): parameters, the
 reference orbit and the mesh are inputs, so changing any of them (continuation, mesh
 adaptation) never rebuilds anything.
 
 Jacobian and linear algebra
 ---------------------------
-``ca.jacobian`` of the whole residual is pathologically slow here (brake model: 7 s at N = 40,
-30 s at N = 80): the phase row is dense and so are the T and parameter columns, which defeats
-CasADi's one-sided colouring. The Jacobian is therefore assembled by row blocks (banded
-collocation/continuity rows in forward mode, the dense phase row in reverse mode), 0.15 s
-and 0.3 s. Newton steps are solved by :class:`CondensedSolver`: the inner collocation values
-are eliminated interval by interval (small dense solves) and the remaining cyclic
-block-bidiagonal bordered system in the mesh values is solved by a stable-when-bounded
-recursion (sparse LU with pivoting as fallback). That is 10-15x faster than SuperLU on the
-full Jacobian (brake, N = 80: 1.2 ms against 17 ms per factorisation), and it yields the
-interval transfer matrices of :mod:`casquealer.floquet` as a by-product.
+The Newton route never differentiates the whole residual symbolically. Everything except the
+model is linear in the node values with the constant tables of the scheme, so one flat CasADi
+function evaluates f, the nonzeros of df/dy and df/dp_k at the N m collocation points
+(:class:`_PointEval`, buffer API; optionally JIT-compiled, ``CASQUEALER_JIT=1``) and numpy
+assembles residual and Jacobian (:class:`_Assembler`): the linear part of the residual is a
+CSR product whose rows add their terms in the order of the symbolic residual, and the
+Jacobian has a fixed pattern whose constant entries are a template and whose model entries
+are written into it by index. Residual and Jacobian agree with CasADi's Jacobian of the
+symbolic residual (tests/test_collocation.py compares them; bitwise in our checks), which is
+built on demand (``_Core.residual``, ``CollocationProblem.fun``) for IPOPT. (``ca.jacobian`` of the
+whole residual is slow here -- 7 s at N = 40, 30 s at N = 80 for the brake model: the dense
+phase row and T/parameter columns defeat CasADi's colouring -- hence the row-block Jacobian
+:meth:`_Core.jacobian` for that route.) Newton steps are solved by :class:`CondensedSolver`:
+the inner collocation values are eliminated interval by interval (batched dense solves) and
+the remaining cyclic block-bidiagonal bordered system in the mesh values is solved by a
+stable-when-bounded recursion (a doubling scan of the interval transfer maps; sparse LU with
+pivoting as fallback). States whose right-hand side depends on none of them (the
+displacements of a mechanical system) are eliminated first with a precomputed inverse, so
+only an m (n - |K|) Schur complement is factorised per interval (brake: 12 x 12 instead of
+24 x 24). The product of the interval transfer matrices -- the monodromy matrix of
+:mod:`casquealer.floquet` -- is a by-product of every solve, kept for the point it was
+computed at (:meth:`CollocationProblem.monodromy_at`).
+
+Cost per Newton iteration, brake model, N = 80, m = 4 (2-core machine, in a branch run):
+evaluation ~0.28 ms (of which the CasADi point function 0.085 ms, 0.05 ms JIT-compiled), the
+condensed bordered solve ~0.74 ms (of which 0.26 ms in the batched 12 x 12 LAPACK solves, the
+rest numpy call overhead); the Fig. 6 branch (about 740 points) takes about 4 ms per point
+with Floquet multipliers, 3.4 s end to end, against 10-12 ms per point before this structure
+(``benchmarks/bench_collocation.py``).
 
 Solvers -- measurement (2-core machine shared with other jobs, casadi 3.8.2, warm caches,
 median of 5 solves from the converged orbit with states scaled by 1.02 and period by 1.01,
@@ -62,14 +81,15 @@ median of 5 solves from the converged orbit with states scaled by 1.02 and perio
     ============================  ======================  ===================================
     problem                       Newton (condensation)   IPOPT (feasibility, f = 0, L-BFGS)
     ============================  ======================  ===================================
-    Van der Pol, N=40, m=4        2.5 ms, 3 iterations    11 ms, 3 iterations
-    Van der Pol, N=80, m=4        3.2 ms, 3 iterations    20 ms, 3 iterations
-    brake (poly), N=40, m=4       5.0 ms, 3 iterations    72 ms, 3 iterations
-    brake (poly), N=80, m=4       9.8 ms, 3 iterations    175 ms, 3 iterations
+    Van der Pol, N=40, m=4        0.95 ms, 3 iterations   5.6 ms, 3 iterations
+    Van der Pol, N=80, m=4        1.2 ms, 3 iterations    10 ms, 3 iterations
+    brake (poly), N=40, m=4       1.8 ms, 3 iterations    35 ms, 3 iterations
+    brake (poly), N=80, m=4       2.7 ms, 3 iterations    90 ms, 3 iterations
     ============================  ======================  ===================================
 
-One-off costs per (model structure, N, m): the symbolic residual 0.1-0.26 s, the Newton
-function 0.03-0.31 s, the IPOPT solver (first call) 0.08-0.8 s. Newton is the default; IPOPT
+One-off costs per (model structure, N, m): the Newton route's point function and assembler
+0.02-0.05 s; the symbolic residual 0.1-0.26 s and the IPOPT solver (first call) 0.1-0.5 s,
+only when IPOPT is used. Newton is the default; IPOPT
 solves the same feasibility problem (the primal step of a square equality-constrained
 problem does not depend on the Hessian, hence the limited-memory option; its constraint
 Jacobian is the row-block one passed as ``custom_jacobian``) and is kept as an option.
@@ -91,6 +111,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import time
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -98,6 +119,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack as _lapack
 
 from .continuation import CasadiResidual
 from .errors import ConvergenceError, ParameterError
@@ -198,6 +220,40 @@ class _Evaluator:
 # ------------------------------------------------------------------------------------------
 # structured linear solver: condensation of the inner collocation values
 # ------------------------------------------------------------------------------------------
+def _kinematic_states(dep: np.ndarray) -> tuple[int, ...]:
+    """States whose right-hand side does not depend on any of them (structurally).
+
+    ``dep[s, t]``: f_s depends on y_t. The chosen set K is an independent set of the
+    dependency graph without self-loops (greedy, fewest neighbours first): for a mechanical
+    system q' = v, v' = g(q, v) it is the displacements q. For these states the block
+    d(collocation rows of K) / d(inner values of K) of every interval is the constant
+    D1^T (x) I, so they can be eliminated with a precomputed inverse (:class:`CondensedSolver`).
+    """
+    dep = np.asarray(dep, bool)
+    adj = dep | dep.T
+    chosen: list[int] = []
+    for s in sorted((s for s in range(dep.shape[0]) if not dep[s, s]), key=lambda s: (int(adj[s].sum()), s)):
+        if not any(adj[s, t] for t in chosen):
+            chosen.append(s)
+    return tuple(sorted(chosen))
+
+
+def _affine_prefix(C: np.ndarray) -> np.ndarray:
+    """H_0 = [I, 0], H_{i+1} = A_i H_i + [0, b_i] for the affine maps C_i = [A_i, b_i] (N, n, n + c),
+    by a doubling scan of the augmented matrices [[A_i, b_i], [0, I]] (log2 N batched matrix
+    products instead of N small ones). Returns H, shape (N + 1, n, n + c)."""
+    N, n, nc = C.shape
+    Z = np.zeros((N + 1, nc, nc))
+    Z[0, :n, :n] = np.eye(n)
+    Z[1:, :n, :] = C
+    Z[:, n:, n:] = np.eye(nc - n)
+    d = 1
+    while d <= N:  # Z_i <- Z_i Z_{i-d} for i >= d (Hillis-Steele); Z_0 = [I, 0] starts the chain
+        Z[d:] = Z[d:] @ Z[:-d]
+        d *= 2
+    return Z[:, :n, :]
+
+
 class CondensedSolver:
     """Solve bordered collocation systems by condensing the inner collocation unknowns.
 
@@ -215,42 +271,113 @@ class CondensedSolver:
         sum_i (E0_i + Ein_i S_i) dY_{i,0} + (Ez + sum_i Ein_i W_i) dz = re - sum_i Ein_i a_i
 
     in the N n mesh values and dz (the dense rows E are the phase condition and any rows the
-    caller borders the Jacobian with, e.g. the arclength equation), solved by sparse LU.
-    ``Bk_i + Ak_i S_i`` is the interval transfer matrix T_i of :mod:`casquealer.floquet`.
-    The cost is linear in N and about 10x below a sparse LU of the full Jacobian.
+    caller borders the Jacobian with, e.g. the arclength equation), solved by a shooting-type
+    recursion while its transfer-matrix products stay bounded, else by sparse LU.
+    ``Bk_i + Ak_i S_i`` is the interval transfer matrix T_i of :mod:`casquealer.floquet`, and the
+    recursion's product of them is the monodromy matrix (:attr:`last_monodromy`).
+
+    ``kinematic`` (state indices K whose right-hand side depends on no state of K, e.g. the
+    displacements of a mechanical system, see :func:`_kinematic_states`): the K-block of Ac_i
+    is then the constant D1^T (x) I (checked numerically at every solve), eliminated with its
+    precomputed inverse, and only a Schur complement of size m (n - |K|) is factorised per
+    interval (brake model: 12 x 12 instead of 24 x 24).
+
+    The work arrays are reused between calls (one solver per Jacobian pattern): not for
+    concurrent use from several threads.
     """
 
-    def __init__(self, N: int, m: int, n: int, sparsity: ca.Sparsity):
+    #: largest growth max_i |P_i| of the transfer-matrix products accepted by the recursion
+    GROWTH_LIMIT = 1e4
+
+    def __init__(self, N: int, m: int, n: int, sparsity: ca.Sparsity, kinematic: Sequence[int] = (),
+                 table: "CollocationTable | None" = None):
         self.N, self.m, self.n = N, m, n
         nb = (m + 1) * n
+        mn = m * n
         self.nb, self.nY = nb, N * nb
         self.nrow, self.ncol = sparsity.size1(), sparsity.size2()
         self.k = self.ncol - self.nY
         self.nnz = sparsity.nnz()
-        row = np.asarray(sparsity.row(), int)
-        colind = np.asarray(sparsity.colind(), int)
+        row = np.asarray(sparsity.row(), np.int64)
+        colind = np.asarray(sparsity.colind(), np.int64)
         col = np.repeat(np.arange(self.ncol), np.diff(colind))
         pos = np.arange(len(row))
         zero = self.nnz  # index of an appended 0.0
         nY = self.nY
         struct_r, struct_c = row < nY, col < nY
         same = struct_r & struct_c & (row // nb == col // nb)
-        self.idx_blk = np.full((N, nb, nb), zero)
-        self.idx_blk[row[same] // nb, row[same] % nb, col[same] % nb] = pos[same]
+        idx_blk = np.full((N, nb, nb), zero)
+        idx_blk[row[same] // nb, row[same] % nb, col[same] % nb] = pos[same]
         other = struct_r & struct_c & ~same
         ri, ci = row[other] // nb, col[other] // nb
-        ok = (ci == (ri + 1) % N) & (col[other] % nb < n) & (row[other] % nb >= m * n)
+        ok = (ci == (ri + 1) % N) & (col[other] % nb < n) & (row[other] % nb >= mn)
         if not np.all(ok):
             raise ValueError("Jacobian does not have the collocation block structure")
-        self.idx_next = np.full((N, n, n), zero)
-        self.idx_next[ri, row[other] % nb - m * n, col[other] % nb] = pos[other]
+        idx_next = np.full((N, n, n), zero)
+        idx_next[ri, row[other] % nb - mn, col[other] % nb] = pos[other]
         bord = struct_r & ~struct_c
-        self.idx_z = np.full((N, nb, self.k), zero)
-        self.idx_z[row[bord] // nb, row[bord] % nb, col[bord] - nY] = pos[bord]
+        idx_z = np.full((N, nb, self.k), zero)
+        idx_z[row[bord] // nb, row[bord] % nb, col[bord] - nY] = pos[bord]
         ext = row >= nY
         self.q_jac = self.nrow - nY
         self.idx_e = np.full((self.q_jac, self.ncol), zero)
         self.idx_e[row[ext] - nY, col[ext]] = pos[ext]
+        self.idx_blk, self.idx_next, self.idx_z = idx_blk, idx_next, idx_z
+
+        # inner unknowns and collocation rows reordered as [K states of all points, the others]
+        K = tuple(int(s) for s in kinematic)
+        Rs = tuple(s for s in range(n) if s not in K)
+        perm = np.array([j * n + s for j in range(m) for s in K] + [j * n + s for j in range(m) for s in Rs], int)
+        self.perm = perm
+        self.mK = m * len(K)
+        self._Ekk = None
+        if K and Rs and table is not None:
+            # Ckk[(j, a), (l, b)] = l_{l+1}'(s_j) delta_ab, the derivative part of the collocation
+            # rows of K; whether a Jacobian really has it is checked at every solve
+            self._Ckk = np.kron(table.D[1:, :].T, np.eye(len(K)))
+            self._Ekk = np.linalg.inv(self._Ckk)
+        # persistent work arrays, written at the structurally present positions only (the others
+        # stay zero): per interval the augmented collocation block [Ac | Bc | Zc | -rc] (rows and
+        # inner columns permuted) and the continuity block [Ak | Bk | Zk | -rk | C]
+        k_ = self.k
+        blank = np.full((N, mn, 1), zero)
+        aug_idx = np.concatenate([idx_blk[:, :mn, n:][:, perm][:, :, perm], idx_blk[:, :mn, :n][:, perm],
+                                  idx_z[:, :mn][:, perm], blank], axis=2)
+        kb_idx = np.concatenate([idx_blk[:, mn:, n:][:, :, perm], idx_blk[:, mn:, :n], idx_z[:, mn:],
+                                 np.full((N, n, 1), zero), idx_next], axis=2)
+        # followed by the k bordering rows restricted to the interval, [Ein | E0 | 0 | 0 | 0], so
+        # that one product with the inner solution reduces them too: the Jacobian's own rows
+        # (phase condition) from the nonzeros, the caller's rows written at every solve
+        self._ein_cols = (np.arange(N)[:, None] * nb + n + perm[None, :])
+        self._e0_cols = (np.arange(N)[:, None] * nb + np.arange(n)[None, :])
+        e_idx = np.full((N, k_, kb_idx.shape[2]), zero)
+        for q in range(self.q_jac):
+            e_idx[:, q, :mn] = self.idx_e[q][self._ein_cols]
+            e_idx[:, q, mn:mn + n] = self.idx_e[q][self._e0_cols]
+        self._ez_r, self._ez_c = np.nonzero(self.idx_e[:, nY:] != zero)
+        self._ez_s = self.idx_e[:, nY:][self._ez_r, self._ez_c]
+        kb_idx = np.concatenate([kb_idx, e_idx], axis=1)
+        self._aug = np.zeros(aug_idx.shape)
+        self._kb = np.zeros(kb_idx.shape)
+        fa, fk = aug_idx.ravel(), kb_idx.ravel()
+        self._aug_dst = np.flatnonzero(fa != zero)
+        self._aug_src = fa[self._aug_dst]
+        self._kb_dst = np.flatnonzero(fk != zero)
+        self._kb_src = fk[self._kb_dst]
+        # the constant blocks checked at every solve, read straight from the nonzeros: C_i = -I,
+        # and (K-state elimination) the K block of Ac equal to Ckk
+        cn_present = idx_next != zero
+        self._cn_ok = bool(np.all(cn_present[:, np.arange(n), np.arange(n)]))
+        self._cn_src = idx_next[cn_present]
+        self._cn_val = np.broadcast_to(-np.eye(n), idx_next.shape)[cn_present]
+        if self._Ekk is not None:
+            kk = aug_idx[:, :self.mK, :self.mK]
+            present = kk != zero
+            Ck = np.broadcast_to(self._Ckk, kk.shape)
+            if np.any(Ck[~present] != 0):  # a nonzero of D1^T missing from the pattern
+                self._Ekk = None
+            else:
+                self._kk_src, self._kk_val = kk[present], Ck[present]
         # COO pattern of the reduced matrix: N n continuity rows, then k extra rows
         nr = N * n + self.k
         I = np.arange(N)
@@ -264,15 +391,64 @@ class CondensedSolver:
         self._rows = np.concatenate([rr.ravel(), rr.ravel(), rz.ravel(), re.ravel()])
         self._cols = np.concatenate([cc_self.ravel(), cc_next.ravel(), cz.ravel(), ce.ravel()])
         self._shape = (nr, nr)
-        self._minus_eye = np.broadcast_to(-np.eye(n), (N, n, n))
         self.last_transfer: np.ndarray | None = None
+        self.last_monodromy: np.ndarray | None = None
         self.recursion = True
-        self.stats = {"recursion": 0, "lu": 0}
+        self.stats = {"recursion": 0, "lu": 0, "kinematic": 0}
 
-    #: largest growth max_i |P_i| of the transfer-matrix products accepted by the recursion
-    GROWTH_LIMIT = 1e4
+    @property
+    def kinematic(self) -> bool:
+        """Whether the K-state elimination is available for this pattern."""
+        return self._Ekk is not None
 
-    def _solve_recursion(self, Tm, G, c, Ered0, Eredz, cre):
+    def _load(self, nz: np.ndarray, rc: np.ndarray | None, rk: np.ndarray | None) -> None:
+        """Write the Jacobian nonzeros (and right-hand sides, permuted) into the work arrays."""
+        nz = np.asarray(nz, float)
+        if nz.shape != (self.nnz,):
+            raise ValueError(f"expected {self.nnz} Jacobian nonzeros, got {nz.shape}")
+        self._nz = nz
+        self._aug.reshape(-1)[self._aug_dst] = nz[self._aug_src]
+        self._kb.reshape(-1)[self._kb_dst] = nz[self._kb_src]
+        mn, n, k = self.m * self.n, self.n, self.k
+        if rc is None:
+            self._aug[:, :, mn + n + k] = 0.0
+            self._kb[:, :, mn + n + k] = 0.0
+        else:
+            np.negative(rc[:, self.perm], out=self._aug[:, :, mn + n + k])
+            np.negative(rk, out=self._kb[:, :n, mn + n + k])
+
+    def _minus_identity_next(self, nz: np.ndarray) -> bool:
+        """All continuity blocks C_i (coefficients of Y_{i+1,0}) are -I."""
+        return self._cn_ok and np.array_equal(nz[self._cn_src], self._cn_val)
+
+    def _inner_solve(self) -> np.ndarray:
+        """X = Ac^{-1} [Bc | Zc | -rc] for all intervals (permuted rows), from the work array;
+        with the K-state elimination when the K block of Ac is the constant it must be."""
+        mn, mK = self.m * self.n, self.mK
+        aug = self._aug
+        if self._Ekk is not None and np.array_equal(self._nz[self._kk_src], self._kk_val):
+            mR = mn - mK
+            P = self._Ekk @ aug[:, :mK, mK:]  # [Ekk Akr | Ekk R_K]
+            G2 = aug[:, mK:, :mK] @ P
+            np.subtract(aug[:, mK:, mK:], G2, out=G2)  # [Schur | reduced right-hand sides]
+            X = np.empty((self.N, mn, G2.shape[2] - mR))
+            X[:, mK:] = np.linalg.solve(G2[:, :, :mR], G2[:, :, mR:])
+            np.matmul(P[:, :, :mR], X[:, mK:], out=X[:, :mK])
+            np.subtract(P[:, :, mR:], X[:, :mK], out=X[:, :mK])
+            self.stats["kinematic"] += 1
+            return X
+        return np.linalg.solve(aug[:, :, :mn], aug[:, :, mn:])
+
+    def _reduce(self):
+        """(X, C, Cn): inner solution, the affine maps C_i = [T_i | G_i | -c_i] of the reduced
+        recursion y_{i+1} = T_i y_i + G_i z - c_i (valid as such when C_i = -I), and C_i."""
+        mn, n, k = self.m * self.n, self.n, self.k
+        X = self._inner_solve()
+        kb = self._kb
+        C = kb[:, :, mn:mn + n + k + 1] - kb[:, :, :mn] @ X  # (N, n + k, c): continuity, then bordering rows
+        return X, C, kb[:, :n, mn + n + k + 1:]
+
+    def _solve_recursion(self, C, Ered0, Eredz, cre):
         """Shooting-type solve of the reduced system when its products stay bounded.
 
         y_{i+1} = T_i y_i + G_i z - c_i gives y_i = P_i y_0 + Q_i z + q_i; periodicity
@@ -281,45 +457,42 @@ class CondensedSolver:
         GROWTH_LIMIT, where this elimination would lose accuracy.
         """
         N, n, k = self.N, self.n, self.k
-        H = np.empty((N + 1, n, n + k + 1))
-        H[0] = 0.0
-        H[0, :, :n] = np.eye(n)
-        add = np.concatenate([np.zeros((N, n, n)), G, -c[:, :, None]], axis=2)
-        for i in range(N):
-            H[i + 1] = Tm[i] @ H[i] + add[i]
-        if not np.all(np.isfinite(H)) or np.abs(H[:, :, :n]).max() > self.GROWTH_LIMIT:
+        H = _affine_prefix(C)
+        if not (np.abs(H[:, :, :n]).max() <= self.GROWTH_LIMIT and np.isfinite(H.sum())):
             return None
-        top = H[N].copy()
-        top[:, :n] -= np.eye(n)
-        bottom = np.einsum("qis,isr->qr", Ered0, H[:N])
-        bottom[:, n:n + k] += Eredz
-        Msm = np.vstack([top[:, :n + k], bottom[:, :n + k]])
-        rhs = np.r_[-top[:, n + k], cre - bottom[:, n + k]]
-        try:
-            u = np.linalg.solve(Msm, rhs)
-        except np.linalg.LinAlgError:
+        self.last_monodromy = H[N, :, :n].copy()
+        Ms = np.empty((n + k, n + k + 1))
+        Ms[:n] = H[N]
+        Ms[np.arange(n), np.arange(n)] -= 1.0
+        np.sum(Ered0 @ H[:N], axis=0, out=Ms[n:])
+        Ms[n:, n:n + k] += Eredz
+        b = -Ms[:, n + k]
+        b[n:] += cre
+        _, _, u, info = _lapack.dgesv(Ms[:, :n + k], b)  # (n + k) square: LAPACK directly, no wrapper overhead
+        if info != 0 or not np.all(np.isfinite(u)):
             return None
         y = H[:N, :, :n + k] @ u + H[:N, :, n + k]
-        return np.r_[y.ravel(), u[n:]]
+        return np.concatenate([y.ravel(), u[n:]])
 
     def transfer_matrices(self, nz: np.ndarray) -> np.ndarray:
         """Interval transfer matrices T_i (N, n, n) from the Jacobian nonzeros: with the border
         unknowns (T, parameter) held fixed, dY_{i+1,0} = T_i dY_{i,0},
         T_i = -C_i^{-1} (Bk_i - Ak_i Ac_i^{-1} Bc_i)."""
-        n, mn = self.n, self.m * self.n
-        A, Cn, _, _ = self.blocks(nz)
-        S = -np.linalg.solve(A[:, :mn, n:], A[:, :mn, :n])
-        Tm = A[:, mn:, :n] + A[:, mn:, n:] @ S
+        self._load(nz, None, None)
+        _, C, Cn = self._reduce()
+        Tm = C[:, :self.n, :self.n]
+        if self._minus_identity_next(nz):
+            return Tm.copy()
         return -np.linalg.solve(Cn, Tm)
 
     def monodromy(self, nz: np.ndarray) -> np.ndarray:
         """M = T_{N-1} ... T_0 (see :func:`casquealer.floquet.monodromy_condensation`)."""
-        M = np.eye(self.n)
-        for Ti in self.transfer_matrices(nz):
-            M = Ti @ M
-        return M
+        Ti = self.transfer_matrices(nz)
+        return _affine_prefix(Ti)[-1].copy()
 
     def blocks(self, nz: np.ndarray):
+        """(A (N, nb, nb) interval blocks, C (N, n, n) next-interval continuity blocks, Z (N, nb, k)
+        border columns, E (q_jac, ncol) further rows) from the nonzeros, natural order."""
         v = np.r_[np.asarray(nz, float), 0.0]
         return v[self.idx_blk], v[self.idx_next], v[self.idx_z], v[self.idx_e]
 
@@ -328,51 +501,354 @@ class CondensedSolver:
 
         ``extra_rows`` (q x ncol, dense) must make the system square: q_jac + q = k.
         """
-        N, m, n, k, nb = self.N, self.m, self.n, self.k, self.nb
+        N, m, n, k, nb, nY = self.N, self.m, self.n, self.k, self.nb, self.nY
         mn = m * n
-        A, Cn, Z, E = self.blocks(nz)
-        if extra_rows is not None:
-            E = np.vstack([E, np.atleast_2d(np.asarray(extra_rows, float))])
-        if E.shape[0] != k:
-            raise ValueError(f"system is not square: {E.shape[0]} bordering rows for {k} border columns")
+        nz = np.asarray(nz, float)
+        extra = np.zeros((0, self.ncol)) if extra_rows is None else np.atleast_2d(np.asarray(extra_rows, float))
+        if self.q_jac + extra.shape[0] != k:
+            raise ValueError(f"system is not square: {self.q_jac + extra.shape[0]} bordering rows for {k} border columns")
+        if nz.shape != (self.nnz,):
+            raise ValueError(f"expected {self.nnz} Jacobian nonzeros, got {nz.shape}")
         rhs = np.asarray(rhs, float)
-        rs = rhs[:self.nY].reshape(N, nb)
-        r_e = rhs[self.nY:]
-        Ac, Bc, Zc = A[:, :mn, n:], A[:, :mn, :n], Z[:, :mn, :]
-        Ak, Bk, Zk = A[:, mn:, n:], A[:, mn:, :n], Z[:, mn:, :]
-        R = np.concatenate([rs[:, :mn, None], -Bc, -Zc], axis=2)
-        X = np.linalg.solve(Ac, R)  # (N, mn, 1 + n + k)
-        a, S, W = X[:, :, 0], X[:, :, 1:1 + n], X[:, :, 1 + n:]
-        Tm = Bk + Ak @ S
-        G = Zk + Ak @ W
-        c = rs[:, mn:] - np.einsum("irs,is->ir", Ak, a)
-        Ey = E[:, :self.nY].reshape(k, N, nb)
-        E0, Ein, Ez = Ey[:, :, :n], Ey[:, :, n:], E[:, self.nY:]
-        Ered0 = E0 + np.einsum("qis,isr->qir", Ein, S)  # (k, N, n)
-        Eredz = Ez + np.einsum("qis,isr->qr", Ein, W)
-        cre = r_e - np.einsum("qis,is->q", Ein, a)
-        self.last_transfer = Tm
+        rs = rhs[:nY].reshape(N, nb)
+        self._load(nz, rs[:, :mn], rs[:, mn:])
+        kb, q0 = self._kb, self.q_jac
+        for j, row in enumerate(extra):
+            kb[:, n + q0 + j, :mn] = row[self._ein_cols]
+            kb[:, n + q0 + j, mn:mn + n] = row[self._e0_cols]
+        X, CE, Cn = self._reduce()  # X = [S' | W' | -a] with S = -S', W = -W' (dY_in = a + S dY_0 + W dz)
+        C, ER = CE[:, :n], CE[:, n:]
+        Ez = np.zeros((k, k))
+        Ez[self._ez_r, self._ez_c] = nz[self._ez_s]
+        Ez[q0:] = extra[:, nY:]
+        Ered0 = ER[:, :, :n]
+        s = ER[:, :, n:].sum(axis=0)
+        Eredz = Ez + s[:, :k]
+        cre = rhs[nY:] - s[:, k]
+        self.last_transfer = C[:, :, :n]
+        self.last_monodromy = None
         sol = None
-        if self.recursion and np.array_equal(Cn, self._minus_eye):
-            sol = self._solve_recursion(Tm, G, c, Ered0, Eredz, cre)
+        if self.recursion and self._minus_identity_next(nz):
+            sol = self._solve_recursion(C, Ered0, Eredz, cre)
         if sol is None:
-            data = np.concatenate([Tm.ravel(), Cn.ravel(), G.ravel(),
-                                   np.concatenate([Ered0.reshape(k, -1), Eredz], axis=1).ravel()])
+            data = np.concatenate([C[:, :, :n].ravel(), Cn.ravel(), C[:, :, n:n + k].ravel(),
+                                   np.concatenate([Ered0.transpose(1, 0, 2).reshape(k, -1), Eredz], axis=1).ravel()])
             M = sp.csc_matrix((data, (self._rows, self._cols)), shape=self._shape)
-            sol = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1).solve(np.r_[c.ravel(), cre])
+            sol = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1).solve(np.concatenate([-C[:, :, n + k].ravel(), cre]))
             self.stats["lu"] += 1
         else:
             self.stats["recursion"] += 1
-        dY0 = sol[:N * n].reshape(N, n)
-        dz = sol[N * n:]
-        din = a + np.einsum("isr,ir->is", S, dY0) + W @ dz
-        return np.r_[np.concatenate([dY0, din], axis=1).ravel(), dz]
+        out = np.empty(nY + k)
+        Yv = out[:nY].reshape(N, nb)
+        Yv[:, :n] = sol[:N * n].reshape(N, n)
+        w = np.empty((N, n + k + 1))
+        w[:, :n] = Yv[:, :n]
+        w[:, n:n + k] = sol[N * n:]
+        w[:, n + k] = 1.0
+        Yv[:, n + self.perm] = -(X @ w[:, :, None])[:, :, 0]
+        out[nY:] = sol[N * n:]
+        return out
+
+
+# ------------------------------------------------------------------------------------------
+# fast residual and Jacobian: point functions in CasADi, assembly in numpy
+# ------------------------------------------------------------------------------------------
+class _PointEval:
+    """f(y, p), the nonzeros of df/dy and optionally df/dp_k at K points, from one flat SX
+    function (the K copies of the point function inlined) through the buffer API.
+
+    This is the only model-dependent work of a residual/Jacobian evaluation; everything else
+    is linear in the node values with the constant tables of the scheme (:class:`_Assembler`).
+    """
+
+    def __init__(self, system: System, K: int, k: int | None):
+        y, p = system.y, system.p
+        f = system.rhs_expr
+        Jf = ca.jacobian(f, y)
+        spf = Jf.sparsity()
+        self.n, self.K = y.numel(), K
+        self.jrow = np.asarray(spf.row(), int)
+        self.jcol = np.repeat(np.arange(self.n), np.diff(np.asarray(spf.colind(), int)))
+        self.nnzj = len(self.jrow)
+        outs = [f, Jf.nz[:]]
+        if k is not None:
+            fp = ca.jacobian(f, p[k])
+            self.prow = np.asarray(fp.sparsity().row(), int)
+            outs.append(ca.densify(fp))
+        else:
+            self.prow = np.zeros(0, int)
+        self.jit = False
+        self.fun = _jit_map(y, p, outs, K) if _jit_requested() else None
+        if self.fun is not None:
+            self.jit = True
+        else:
+            g = ca.Function("colloc_point", [y, p], outs)
+            Ys = ca.SX.sym("Yc", self.n, K)
+            calls = [g(Ys[:, c], p) for c in range(K)]
+            cols = [ca.horzcat(*[cl[i] for cl in calls]) for i in range(len(outs))]
+            self.fun = ca.Function("colloc_points", [Ys, p], cols)
+        self.ev = _Evaluator(self.fun)
+        self.Yc = self.ev.args[0].reshape(K, self.n)  # write the point values here
+        self.p = self.ev.args[1]
+        self.F = self.ev.res[0].reshape(K, self.n)
+        self.J = self.ev.res[1].reshape(K, self.nnzj)
+        self.Fp = self.ev.res[2].reshape(K, self.n) if k is not None else None
+
+    def run(self) -> None:
+        self.ev._ev()
+
+
+def _jit_requested() -> bool:
+    """Opt-in JIT compilation of the point function: environment variable CASQUEALER_JIT=1."""
+    return os.environ.get("CASQUEALER_JIT", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def _jit_map(y, p, outs, K: int) -> ca.Function | None:
+    """The point function compiled by CasADi's JIT (system C compiler, in a private temporary
+    directory, removed after loading) and mapped serially over K points; None if anything fails
+    (no compiler, ...), and the caller falls back to the interpreted function.
+
+    Measured (brake model, K = 320 points, gcc 12 -O2): 52 us per evaluation against 85 us for
+    the interpreted flat function, bitwise the same results; compilation 0.15 s per model
+    structure and free parameter. Opt-in because it needs a working compiler at run time.
+    """
+    import shutil
+    import tempfile
+
+    d = tempfile.mkdtemp(prefix="casquealer_jit_")
+    try:
+        g = ca.Function("cq_point", [y, p], outs,
+                        {"jit": True, "compiler": "shell", "jit_name": "cq_point", "jit_temp_suffix": True,
+                         "jit_cleanup": False, "jit_options": {"flags": ["-O2"], "verbose": False, "cleanup": False,
+                                                               "directory": d + os.sep}})
+        f = g.map("colloc_points", "serial", K, [1], [])
+        f(np.zeros((y.numel(), K)), np.zeros(p.numel()))  # load it now, while the files exist
+        return f
+    except Exception:  # pragma: no cover - depends on the machine's compiler
+        return None
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _jacobian_dependence(system: System) -> np.ndarray:
+    """dep[s, t]: f_s depends on y_t (structural sparsity of df/dy)."""
+    spf = ca.jacobian(system.rhs_expr, system.y).sparsity()
+    n = system.n_states
+    dep = np.zeros((n, n), bool)
+    dep[np.asarray(spf.row(), int), np.repeat(np.arange(n), np.diff(np.asarray(spf.colind(), int)))] = True
+    return dep
+
+
+class _Assembler:
+    """Residual and Jacobian nonzeros of the collocation equations, assembled in numpy.
+
+    Forms (unknowns x / data / rows, as in the module docstring):
+
+    * ``"fixed"``: x = [Y, T], data = [Yref, p, h]; collocation, continuity, phase.
+    * ``"free"`` (parameter k free): x = [Y, T, p_k], data = [Yref, p without p_k, h]; same rows.
+    * ``"amp"``: as "free" with data + [Phi, yeq, eps] and the amplitude row (square).
+
+    The Jacobian has a fixed pattern (:attr:`sparsity`, CSC): the constant entries of the
+    scheme (l_k'(s_j), l_k(1), -1) are a template, the model-dependent ones are written into it
+    by index from one :class:`_PointEval` call. Called as ``asm(x, data) -> [r, Jnz]``, like
+    :class:`_Evaluator` of the equivalent CasADi function; sums are accumulated in the order
+    of the symbolic residual (``_Core.residual``), so the residual agrees with it to rounding.
+    """
+
+    def __init__(self, core: "_Core", system: System, form: str, k: int | None = None):
+        if form not in ("fixed", "free", "amp"):
+            raise ValueError(form)
+        tab = core.tab
+        N, m, n, nY = core.N, core.m, core.n, core.nY
+        self.N, self.m, self.n, self.nY, self.form, self.k = N, m, n, nY, form, k
+        self.n_p = len(core.param_names)
+        nb = (m + 1) * n
+        self.pe = pe = core.point_eval(system, None if form == "fixed" else k)
+        self.nrow = nY + 1 + (form == "amp")
+        self.ncol = nY + 1 + (form != "fixed")
+        self.D, self.end, self.w = tab.D, tab.end, tab.weights
+        I = np.arange(N)[:, None, None]
+        J = np.arange(m)[None, :, None]
+        S = np.arange(n)[None, None, :]
+        groups: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # collocation rows (i, j, s) = i nb + j n + s; node columns (i, k, s) = i nb + k n + s
+        crow = I * nb + J * n + S  # (N, m, n)
+        Kn = np.arange(m + 1)
+        groups["D"] = (np.broadcast_to(crow[:, :, None, :], (N, m, m + 1, n)),
+                       I[:, :, None] * nb + Kn[None, None, :, None] * n + S[:, :, None],
+                       np.broadcast_to(tab.D.T[None, :, :, None], (N, m, m + 1, n)))
+        q = np.arange(pe.nnzj)[None, None, :]
+        groups["jf"] = (I * nb + J * n + pe.jrow[q], I * nb + (J + 1) * n + pe.jcol[q], np.zeros((N, m, pe.nnzj)))
+        groups["T"] = (crow, np.full(crow.shape, nY), np.zeros(crow.shape))
+        if form != "fixed":
+            pr = pe.prow[None, None, :]
+            groups["p"] = (I * nb + J * n + pr, np.full((N, m, len(pe.prow)), nY + 1), np.zeros((N, m, len(pe.prow))))
+        krow = I[:, :, 0] * nb + m * n + np.arange(n)[None, :]  # continuity rows (N, n)
+        groups["end"] = (np.broadcast_to(krow[:, None, :], (N, m + 1, n)),
+                         I * nb + np.arange(m + 1)[None, :, None] * n + S[:, 0:1, :],
+                         np.broadcast_to(tab.end[None, :, None], (N, m + 1, n)))
+        groups["next"] = (krow, ((I[:, :, 0] + 1) % N) * nb + np.arange(n)[None, :], -np.ones((N, n)))
+        inner_col = I * nb + (J + 1) * n + S  # (N, m, n)
+        groups["ph"] = (np.full(inner_col.shape, nY), inner_col, np.zeros(inner_col.shape))
+        if form == "amp":
+            groups["amp"] = (np.full(inner_col.shape, nY + 1), inner_col, np.zeros(inner_col.shape))
+        for g, (gr, gc, gv) in groups.items():
+            shape = np.broadcast_shapes(np.shape(gr), np.shape(gc), np.shape(gv))
+            groups[g] = tuple(np.broadcast_to(a, shape) for a in (gr, gc, gv))
+        names = list(groups)
+        rows = np.concatenate([np.ravel(groups[g][0]) for g in names]).astype(np.int64)
+        cols = np.concatenate([np.ravel(groups[g][1]) for g in names]).astype(np.int64)
+        vals = np.concatenate([np.ravel(groups[g][2]) for g in names])
+        keys, inv = np.unique(cols * self.nrow + rows, return_inverse=True)  # CSC order
+        self.nnz = len(keys)
+        self.template = np.zeros(self.nnz)
+        np.add.at(self.template, inv, vals)
+        self.idx, o = {}, 0
+        for g in names:
+            size = np.size(groups[g][0])
+            self.idx[g] = inv[o:o + size].reshape(np.shape(groups[g][0]))
+            o += size
+        self.indices = (keys % self.nrow).astype(np.int32)
+        self.indptr = np.searchsorted(keys // self.nrow, np.arange(self.ncol + 1)).astype(np.int32)
+        self.sparsity = ca.Sparsity(self.nrow, self.ncol, self.indptr.tolist(), self.indices.tolist())
+        self.shape = (self.nrow, self.ncol)
+        self.jf_const = self.template[self.idx["jf"]]
+        self._cs: CondensedSolver | None = None
+        self._kin = _kinematic_states(_jacobian_dependence(system))
+        self._tab = tab
+        self._others = np.array([i for i in range(self.n_p) if i != k], int)
+        self._dref_cache = None
+        # the linear part of the main rows, sum_k Y_{i,k} l_k'(s_j) and sum_k Y_{i,k} l_k(1) - Y_{i+1,0},
+        # as a CSR matrix whose rows list their terms in the order of the symbolic residual
+        # (so its products agree with it to the last bit); and the per-point sum over states
+        ent_c = [np.broadcast_to(I[:, :, None, :] * nb + Kn[None, None, :, None] * n + S[:, :, None, :],
+                                 (N, m, m + 1, n)).transpose(0, 1, 3, 2),  # (i, j, s, k)
+                 np.broadcast_to(tab.D.T[None, :, None, :], (N, m, n, m + 1))]
+        kcols = np.concatenate([(I[:, 0, :, None] * nb + np.arange(m + 1)[None, None, :] * n
+                                 + np.arange(n)[None, :, None]),
+                                (((I[:, 0, :] + 1) % N) * nb + np.arange(n)[None, :])[:, :, None]], axis=2)
+        kvals = np.broadcast_to(np.r_[tab.end, -1.0][None, None, :], (N, n, m + 2))
+        lin_cols = np.concatenate([ent_c[0].reshape(N, m * n * (m + 1)), kcols.reshape(N, n * (m + 2))], axis=1)
+        lin_vals = np.concatenate([ent_c[1].reshape(N, m * n * (m + 1)), kvals.reshape(N, n * (m + 2))], axis=1)
+        lens = np.r_[np.full(m * n, m + 1), np.full(n, m + 2)]
+        indptr = np.r_[0, np.cumsum(np.tile(lens, N))]
+        self._lin = sp.csr_matrix((lin_vals.ravel(), lin_cols.ravel(), indptr), shape=(nY, nY))
+        self._ssum = sp.csr_matrix((np.ones(N * m * n), np.arange(N * m * n), np.arange(0, N * m * n + 1, n)),
+                                   shape=(N * m, N * m * n))
+
+    @property
+    def condensed(self) -> CondensedSolver:
+        if self._cs is None:
+            self._cs = CondensedSolver(self.N, self.m, self.n, self.sparsity, self._kin, self._tab)
+        return self._cs
+
+    def _unpack(self, x, data):
+        N, m, n, nY, n_p = self.N, self.m, self.n, self.nY, self.n_p
+        x = np.asarray(x, float).ravel()
+        data = np.asarray(data, float).ravel()
+        Y = x[:nY].reshape(N, m + 1, n)
+        T = x[nY]
+        p = self.pe.p  # written in place: the point function's parameter input
+        if self.form == "fixed":
+            p[:] = data[nY:nY + n_p]
+            o = nY + n_p
+        else:
+            p[self._others] = data[nY:nY + n_p - 1]
+            p[self.k] = x[nY + 1]
+            o = nY + n_p - 1
+        return Y, T, p, data[o:o + N], data, o + N
+
+    def _points(self, Y, p):
+        pe = self.pe
+        pe.Yc.reshape(self.N, self.m, self.n)[...] = Y[:, 1:, :]
+        pe.run()
+        return pe.F.reshape(self.N, self.m, self.n)
+
+    def _dtimes(self, Y):
+        """sum_k Y_{i,k} l_k'(s_j), accumulated over k in order: (N, m, n)."""
+        D = self.D
+        acc = D[0][None, :, None] * Y[:, 0:1, :]
+        for kk in range(1, self.m + 1):
+            acc = acc + D[kk][None, :, None] * Y[:, kk:kk + 1, :]
+        return acc
+
+    def _dref(self, Yref: np.ndarray) -> np.ndarray:
+        """sum_k Yref_{i,k} l_k'(s_j), (N, m, n), kept for the last reference (it changes once
+        per continuation point, not per Newton iteration)."""
+        last = self._dref_cache
+        if last is not None and np.array_equal(last[0], Yref):
+            return last[1]
+        dref = (self._lin @ Yref).reshape(self.N, self.m + 1, self.n)[:, :self.m, :]
+        self._dref_cache = (Yref.copy(), dref)
+        return dref
+
+    def _residual(self, Y, T, h, F, data, o):
+        N, m, n, nY = self.N, self.m, self.n, self.nY
+        r = np.empty(self.nrow)
+        main = r[:nY].reshape(N, m + 1, n)
+        main[...] = (self._lin @ Y.reshape(nY)).reshape(N, m + 1, n)
+        hT = h * T
+        main[:, :m, :] -= hT[:, None, None] * F
+        dref = self._dref(data[:nY])
+        dots = self._ssum @ (Y[:, 1:, :] * dref).reshape(N * m * n)  # in order over the states
+        r[nY] = np.cumsum(dots.reshape(N, m) * self.w)[-1]
+        wdref = self.w[None, :, None] * dref
+        aux = None
+        if self.form == "amp":
+            Phi = data[o:o + N * m * n].reshape(N, m, n)
+            yeq = data[o + N * m * n:o + N * m * n + n]
+            eps = data[o + N * m * n + n]
+            hw = h[:, None] * self.w[None, :]
+            num = _ordered_sum(Y[:, 1:, :] - yeq, Phi, hw)
+            den = _ordered_sum(Phi, Phi, hw)
+            r[nY + 1] = num / den - eps
+            aux = (Phi, hw, den)
+        return r, hT, wdref, aux
+
+    def residual(self, x, data) -> np.ndarray:
+        Y, T, p, h, data, o = self._unpack(x, data)
+        F = self._points(Y, p)
+        return self._residual(Y, T, h, F, data, o)[0]
+
+    def __call__(self, x, data) -> list[np.ndarray]:
+        Y, T, p, h, data, o = self._unpack(x, data)
+        F = self._points(Y, p)
+        r, hT, wdref, aux = self._residual(Y, T, h, F, data, o)
+        pe, idx = self.pe, self.idx
+        v = self.template.copy()
+        v[idx["jf"]] = self.jf_const - hT[:, None, None] * pe.J.reshape(self.N, self.m, pe.nnzj)
+        v[idx["T"]] = -h[:, None, None] * F
+        if self.form != "fixed":
+            v[idx["p"]] = -hT[:, None, None] * pe.Fp.reshape(self.N, self.m, self.n)[:, :, pe.prow]
+        v[idx["ph"]] = wdref
+        if aux is not None:
+            Phi, hw, den = aux
+            v[idx["amp"]] = hw[:, :, None] * Phi / den
+        return [r, v]
+
+    def csc(self, k: int, nz: np.ndarray) -> sp.csc_matrix:
+        """The Jacobian as a CSC matrix (``k`` is ignored: for the :class:`_Evaluator` interface)."""
+        return sp.csc_matrix((nz, self.indices, self.indptr), shape=self.shape)
+
+
+def _ordered_sum(A: np.ndarray, B: np.ndarray, w: np.ndarray) -> float:
+    """sum over (i, j) of w[..j] * (sum_s A[i,j,s] B[i,j,s]), each sum accumulated in order (as the
+    symbolic residual does), w of shape (m,) or (N, m)."""
+    dot = A[:, :, 0] * B[:, :, 0]
+    for s in range(1, A.shape[2]):
+        dot = dot + A[:, :, s] * B[:, :, s]
+    terms = (w * dot).ravel()
+    return float(np.cumsum(terms)[-1]) if len(terms) else 0.0
 
 
 # ------------------------------------------------------------------------------------------
 # the symbolic core, built once per (system structure, ntst, ncol, scheme)
 # ------------------------------------------------------------------------------------------
 class _Core:
+    """What one (system structure, ntst, ncol, scheme) shares: the symbols, the symbolic
+    residual (built on first use: only the IPOPT route and the generic CasADi functions need
+    it), the point functions and the numpy assemblers of the Newton route."""
+
     def __init__(self, system: System, ntst: int, ncol: int, scheme: str):
         if int(ntst) != ntst or ntst < 2:
             raise ParameterError(f"ntst must be an integer >= 2, got {ntst!r}")
@@ -382,45 +858,86 @@ class _Core:
         self.n, self.N, self.m = n, N, m
         self.param_names = list(system.param_names)
         self.nY = nY = N * (m + 1) * n
-        self.Y = Y = ca.SX.sym("Y", nY)
-        self.T = T = ca.SX.sym("T")
+        self.Y = ca.SX.sym("Y", nY)
+        self.T = ca.SX.sym("T")
         self.psyms = [ca.SX.sym(f"p_{name}") for name in self.param_names]
-        p = ca.vertcat(*self.psyms)
-        self.Yref = Yref = ca.SX.sym("Yref", nY)
-        self.h = h = ca.SX.sym("h", N)
-        Ym = ca.reshape(Y, n, N * (m + 1))
-        Yr = ca.reshape(Yref, n, N * (m + 1))
-        inner = [i * (m + 1) + j for i in range(N) for j in range(1, m + 1)]
-        Yc = Ym[:, inner]
-        Fc = system.rhs.map(N * m)(Yc, ca.repmat(p, 1, N * m))
-        D, end, w = ca.DM(tab.D), ca.DM(tab.end), tab.weights
-        parts, phase = [], 0
-        for i in range(N):
-            Yi = Ym[:, i * (m + 1):(i + 1) * (m + 1)]
-            col = ca.mtimes(Yi, D) - h[i] * T * Fc[:, i * m:(i + 1) * m]
-            nxt = ((i + 1) % N) * (m + 1)
-            cont = ca.mtimes(Yi, end) - Ym[:, nxt]
-            parts += [ca.vec(col), cont]
-            dref = ca.mtimes(Yr[:, i * (m + 1):(i + 1) * (m + 1)], D)
-            for j in range(m):
-                phase += w[j] * ca.dot(Yi[:, j + 1], dref[:, j])
-        self.main = ca.vertcat(*parts)
-        self.phase = phase
-        self.residual = ca.vertcat(self.main, phase)
-        # amplitude condition (start from a Hopf point): projection onto phi(tau) = Re(v e^{2 pi i tau})
-        self.Phi = Phi = ca.SX.sym("Phi", N * m * n)
-        self.yeq = yeq = ca.SX.sym("yeq", n)
-        self.eps = eps = ca.SX.sym("eps")
-        Phim = ca.reshape(Phi, n, N * m)
-        num, den = 0, 0
-        for i in range(N):
-            for j in range(m):
-                c = i * m + j
-                num += h[i] * w[j] * ca.dot(Yc[:, c] - yeq, Phim[:, c])
-                den += h[i] * w[j] * ca.dot(Phim[:, c], Phim[:, c])
-        self.amp_eq = num / den - eps
+        self.Yref = ca.SX.sym("Yref", nY)
+        self.h = ca.SX.sym("h", N)
+        self.Phi = ca.SX.sym("Phi", N * m * n)
+        self.yeq = ca.SX.sym("yeq", n)
+        self.eps = ca.SX.sym("eps")
+        self._system = system
+        self._sym: dict | None = None
         self.build_time = time.perf_counter() - t0
         self._funcs: dict = {}
+
+    def _symbolic(self) -> dict:
+        """The symbolic residual (collocation, continuity, periodicity, phase) and amplitude row."""
+        if self._sym is None:
+            t0 = time.perf_counter()
+            system, tab = self._system, self.tab
+            n, N, m = self.n, self.N, self.m
+            Y, T, Yref, h = self.Y, self.T, self.Yref, self.h
+            p = ca.vertcat(*self.psyms)
+            Ym = ca.reshape(Y, n, N * (m + 1))
+            Yr = ca.reshape(Yref, n, N * (m + 1))
+            inner = [i * (m + 1) + j for i in range(N) for j in range(1, m + 1)]
+            Yc = Ym[:, inner]
+            Fc = system.rhs.map(N * m)(Yc, ca.repmat(p, 1, N * m))
+            D, end, w = ca.DM(tab.D), ca.DM(tab.end), tab.weights
+            parts, phase = [], 0
+            for i in range(N):
+                Yi = Ym[:, i * (m + 1):(i + 1) * (m + 1)]
+                col = ca.mtimes(Yi, D) - h[i] * T * Fc[:, i * m:(i + 1) * m]
+                nxt = ((i + 1) % N) * (m + 1)
+                cont = ca.mtimes(Yi, end) - Ym[:, nxt]
+                parts += [ca.vec(col), cont]
+                dref = ca.mtimes(Yr[:, i * (m + 1):(i + 1) * (m + 1)], D)
+                for j in range(m):
+                    phase += w[j] * ca.dot(Yi[:, j + 1], dref[:, j])
+            main = ca.vertcat(*parts)
+            # amplitude condition (start from a Hopf point): projection onto phi(tau) = Re(v e^{2 pi i tau})
+            Phim = ca.reshape(self.Phi, n, N * m)
+            num, den = 0, 0
+            for i in range(N):
+                for j in range(m):
+                    c = i * m + j
+                    num += h[i] * w[j] * ca.dot(Yc[:, c] - self.yeq, Phim[:, c])
+                    den += h[i] * w[j] * ca.dot(Phim[:, c], Phim[:, c])
+            self._sym = {"main": main, "phase": phase, "residual": ca.vertcat(main, phase),
+                         "amp_eq": num / den - self.eps}
+            self.build_time += time.perf_counter() - t0
+        return self._sym
+
+    @property
+    def main(self) -> ca.SX:
+        return self._symbolic()["main"]
+
+    @property
+    def phase(self) -> ca.SX:
+        return self._symbolic()["phase"]
+
+    @property
+    def residual(self) -> ca.SX:
+        return self._symbolic()["residual"]
+
+    @property
+    def amp_eq(self) -> ca.SX:
+        return self._symbolic()["amp_eq"]
+
+    def point_eval(self, system: System, k: int | None) -> _PointEval:
+        """The point function at the N m collocation points (f, df/dy, df/dp_k), cached."""
+        key = ("points", k)
+        if key not in self._funcs:
+            self._funcs[key] = _PointEval(system, self.N * self.m, k)
+        return self._funcs[key]
+
+    def assembler(self, system: System, form: str, k: int | None = None) -> _Assembler:
+        """The numpy residual/Jacobian of ``form`` ("fixed", "free", "amp"), cached."""
+        key = ("assembler", form, k)
+        if key not in self._funcs:
+            self._funcs[key] = _Assembler(self, system, form, k)
+        return self._funcs[key]
 
     def jacobian(self, x: ca.SX, amplitude: bool = False) -> ca.SX:
         """d(residual)/dx, assembled row block by row block.
@@ -657,8 +1174,7 @@ def _ipopt(core: _Core, x0: np.ndarray, data: np.ndarray, tol: float, max_iter: 
     sol = S(x0=x0, p=data, lbg=np.zeros(nr), ubg=np.zeros(nr))
     st = S.stats()
     x = np.asarray(sol["x"]).ravel()
-    _, ev = core.fixed_function()
-    r = ev(x, data)[0]
+    r = core.assembler(core._system, "fixed").residual(x, data)
     res = float(np.linalg.norm(r, np.inf))
     converged = bool(st.get("success", False)) and res <= max(tol, 1e-9)
     return x, {"solver": "ipopt", "iterations": int(st.get("iter_count", -1)), "residual": res,
@@ -671,32 +1187,63 @@ def _ipopt(core: _Core, x0: np.ndarray, data: np.ndarray, tol: float, max_iter: 
 # ------------------------------------------------------------------------------------------
 class CollocationProblem(CasadiResidual):
     """A :class:`~casquealer.continuation.CasadiResidual` for the collocation equations with one
-    free parameter, built fast (row-block Jacobian, see :meth:`_Core.jacobian`) and evaluated
-    through CasADi's buffer API; the Jacobian is a scipy CSC matrix.
+    free parameter; the Jacobian is a scipy CSC matrix.
 
-    Equivalent to ``CasadiResidual(col.x, col.residual, col.data, sparse=True)`` but that
-    constructor differentiates the whole residual at once, which takes ~30 s at N = 80 for the
-    brake model instead of ~0.3 s.
+    Equivalent to ``CasadiResidual(col.x, col.residual, col.data, sparse=True)`` (same residual,
+    same Jacobian values), but built in milliseconds instead of ~30 s at N = 80 for the brake
+    model, and evaluated ~3x faster: only the model's right-hand side and its derivatives are
+    evaluated by CasADi (:class:`_PointEval`), the rest is assembled in numpy
+    (:class:`_Assembler`). The CasADi functions of the whole residual (:attr:`fun`,
+    :attr:`res_fun`) are still available, built on first access.
+
+    Monodromy matrices: every bordered solve whose recursion succeeds yields the product of the
+    interval transfer matrices at no cost; it is kept (bounded cache) for the point the Jacobian
+    was evaluated at, so :meth:`monodromy` of a Jacobian evaluated again at a point whose
+    tangent was just computed costs nothing.
     """
+
+    #: number of monodromy matrices kept (a few per continuation point)
+    MONODROMY_CACHE = 4096
 
     def __init__(self, col: "Collocation"):
         if col.param is None:
             raise ParameterError("CollocationProblem needs a Collocation with a free parameter (param=...)")
-        x, data, r = col.x, col.data, col.residual
-        J = col.core.jacobian(x)
-        self.n = x.numel()
-        self.m = r.numel()
-        self.has_data = True
-        self.fun = ca.Function("F", [x, data], [r, J])
-        self.res_fun = ca.Function("r", [x, data], [r])
-        self.sparse = True
-        self._pattern = J.sparsity()
-        self._ev = _Evaluator(self.fun)
-        self._N, self._m, self._n = col.ntst, col.ncol, col.core.n
-        self._cs: CondensedSolver | None = None
+        self._col = col
         self._core = col.core
-        self._symbols = (x, r, data)
+        self._asm = col.core.assembler(col.system, "free", col.param_k)
+        self.n = col.core.nY + 2
+        self.m = col.core.nY + 1
+        self.has_data = True
+        self.sparse = True
+        self._pattern = self._asm.sparsity
+        self._N, self._m, self._n = col.ntst, col.ncol, col.core.n
         self._ipopt = None
+        self._lazy: dict = {}
+        self._mono: dict = {}
+        self._n_data = col.core.nY + len(col.core.param_names) - 1 + col.ntst  # Yref, p_other, h
+
+    # -- the generic CasADi view, built on demand -------------------------------------------------
+    def _casadi(self) -> dict:
+        if not self._lazy:
+            col = self._col
+            x, data, r = col.x, col.data, col.residual
+            J = col.core.jacobian(x)
+            self._lazy.update(fun=ca.Function("F", [x, data], [r, J]), res_fun=ca.Function("r", [x, data], [r]),
+                              symbols=(x, r, data))
+        return self._lazy
+
+    @property
+    def fun(self) -> ca.Function:
+        """CasADi function (x, data) -> (r, J) of the whole residual (row-block Jacobian)."""
+        return self._casadi()["fun"]
+
+    @property
+    def res_fun(self) -> ca.Function:
+        return self._casadi()["res_fun"]
+
+    @property
+    def _symbols(self):
+        return self._casadi()["symbols"]
 
     def ipopt_correct(self, x_guess: np.ndarray, data, c: np.ndarray, beta: float, tol: float):
         """IPOPT corrector of the continuation engine: [F(x, data); c . x - beta] = 0, zero
@@ -722,18 +1269,34 @@ class CollocationProblem(CasadiResidual):
     @property
     def condensed(self) -> CondensedSolver:
         """The structured solver for this Jacobian's sparsity."""
-        if self._cs is None:
-            self._cs = CondensedSolver(self._N, self._m, self._n, self.fun.sparsity_out(1))
-        return self._cs
+        return self._asm.condensed
+
+    def _key(self, x: np.ndarray, data) -> int:
+        """Identifies what the collocation rows of the Jacobian depend on: x and the fixed
+        parameters and mesh (not the phase reference)."""
+        d = np.asarray(data, float).ravel()
+        return hash((np.asarray(x, float).tobytes(), d[self._core.nY:self._n_data].tobytes()))
+
+    def _fingerprint(self, nz: np.ndarray) -> np.ndarray:
+        """A few model-dependent Jacobian entries, checked when a cached monodromy is reused."""
+        if not hasattr(self, "_fp_idx"):
+            jf = self._asm.idx["jf"].ravel()
+            self._fp_idx = jf[np.linspace(0, len(jf) - 1, min(len(jf), 32)).astype(int)]
+        return nz[self._fp_idx]
 
     def solve_bordered(self, J: sp.csc_matrix, extra_rows: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Solve [J; extra_rows] dx = rhs by condensation (J as returned by :meth:`evaluate`,
         ``extra_rows`` dense, one row for one free parameter: the arclength or a fixed-parameter
-        row). About 10x faster than a sparse LU of the bordered matrix at N = 80; falls back to
-        that LU if the condensation fails."""
+        row). Falls back to a sparse LU of the bordered matrix if the condensation fails."""
+        cs = self.condensed
         try:
-            dx = self.condensed.solve(J.data, rhs, extra_rows)
+            dx = cs.solve(J.data, rhs, extra_rows)
             if np.all(np.isfinite(dx)):
+                key = getattr(J, "_cq_key", None)
+                if key is not None and cs.last_monodromy is not None:
+                    if len(self._mono) >= self.MONODROMY_CACHE:
+                        self._mono.pop(next(iter(self._mono)))
+                    self._mono[key] = (cs.last_monodromy, self._fingerprint(J.data))
                 return dx
         except (np.linalg.LinAlgError, RuntimeError, ValueError):
             pass
@@ -742,16 +1305,31 @@ class CollocationProblem(CasadiResidual):
 
     def monodromy(self, J: sp.csc_matrix) -> np.ndarray:
         """Monodromy matrix from the Jacobian J = evaluate(x, data)[1] at a converged point (the
-        condensation of :mod:`casquealer.floquet`, reusing the Jacobian of the last tangent);
-        ``FloquetResult.from_monodromy(M)`` turns it into multipliers."""
+        condensation of :mod:`casquealer.floquet`); ``FloquetResult.from_monodromy(M)`` turns it
+        into multipliers. Free when a bordered solve with a Jacobian at the same point (e.g. the
+        continuation's tangent) already produced it."""
+        hit = self._mono.get(getattr(J, "_cq_key", None))
+        if hit is not None and np.array_equal(hit[1], self._fingerprint(J.data)):
+            return hit[0].copy()
         return self.condensed.monodromy(J.data)
 
+    def monodromy_at(self, x: np.ndarray, data) -> np.ndarray:
+        """Monodromy matrix at the point x (data: its phase reference and fixed parameters), the
+        same as ``monodromy(evaluate(x, data)[1])``; without evaluating anything when a bordered
+        solve at this point (the continuation's tangent) already produced it."""
+        hit = self._mono.get(self._key(x, data))
+        if hit is not None:
+            return hit[0].copy()
+        return self.monodromy(self.evaluate(x, data)[1])
+
     def residual(self, x: np.ndarray, data=None) -> np.ndarray:
-        return self._ev(x, data)[0]
+        return self._asm.residual(x, data)
 
     def evaluate(self, x: np.ndarray, data=None):
-        r, Jnz = self._ev(x, data)
-        return r, self._ev.csc(1, Jnz)
+        r, Jnz = self._asm(x, data)
+        J = self._asm.csc(1, Jnz)
+        J._cq_key = self._key(x, data)
+        return r, J
 
 
 # ------------------------------------------------------------------------------------------
@@ -891,6 +1469,49 @@ class Collocation:
         Y, T, _ = self.unpack(x)
         return _orbit_from_nodes(self.system_at(x), Y, T, self.mesh, self.tab, info or {})
 
+    def samples(self, x: np.ndarray, n: int = 256) -> np.ndarray:
+        """Uniform samples Y(tau_k), tau_k = k / n, of the orbit x, shape (n, n_states): the
+        values of ``self.orbit(x).sample(n)[1]`` (the orbit's piecewise interpolation), from one
+        product with a cached sparse matrix instead of building the orbit (for amplitude
+        measures along a branch)."""
+        key = int(n)
+        cache = self.__dict__.setdefault("_samplers", {})
+        if key not in cache:
+            cache[key] = self._sample_matrix(key)
+        x = np.asarray(x, float).ravel()
+        return cache[key] @ x[:self.core.nY].reshape(-1, self.core.n)
+
+    def _sample_matrix(self, n: int) -> sp.csr_matrix:
+        """B with samples = B @ (node values, (N (m+1), n_states)), replicating
+        :func:`_orbit_from_nodes` (stored rows as combinations of the nodes) and
+        ``PeriodicOrbit._eval_piecewise`` (Lagrange weights on the stored times)."""
+        N, m, tab = self.ntst, self.ncol, self.tab
+        nn = N * (m + 1)
+        tn = node_times(self.mesh, tab)
+        if tab.radau:
+            t = np.r_[tn[:, :m].ravel(), 1.0]
+            rows = [sp.eye(nn, format="csr")[[i * (m + 1) + j for i in range(N) for j in range(m)]],
+                    sp.csr_matrix(([1.0], ([0], [nn - 1])), shape=(1, nn))]
+            kk = m
+        else:
+            t = np.r_[tn.ravel(), 1.0]
+            rows = [sp.eye(nn, format="csr"),
+                    sp.csr_matrix((tab.end, (np.zeros(m + 1, int), (N - 1) * (m + 1) + np.arange(m + 1))), shape=(1, nn))]
+            kk = m + 1
+        R = sp.vstack(rows, format="csr")  # stored orbit rows from the node values
+        s = np.arange(n) / n
+        n_int = (len(t) - 1) // kk
+        idx = np.clip(np.searchsorted(t[::kk], s, side="right") - 1, 0, n_int - 1)
+        cols = idx[:, None] * kk + np.arange(kk + 1)[None, :]
+        nodes = t[cols]
+        diff = s[:, None] - nodes
+        L = np.empty_like(nodes)
+        for a in range(kk + 1):
+            others = [b for b in range(kk + 1) if b != a]
+            L[:, a] = np.prod(diff[:, others] / (nodes[:, [a]] - nodes[:, others]), axis=1)
+        Lm = sp.csr_matrix((L.ravel(), cols.ravel(), np.arange(0, L.size + 1, kk + 1)), shape=(n, len(t)))
+        return (Lm @ R).tocsr()
+
     # -- fixed-parameter solve -------------------------------------------------------------------
     def solve(self, guess: PeriodicOrbit, solver: str = DEFAULT_SOLVER, tol: float = 1e-10, max_iter: int = 30,
               reference: PeriodicOrbit | None = None, trivial_tol: float = 1e-6) -> PeriodicOrbit:
@@ -922,8 +1543,8 @@ class Collocation:
         x0 = np.r_[Yg.ravel(), guess.period]
         data = np.r_[Yref.ravel(), self.system.param_vector(), np.diff(self.mesh)]
         if solver == "newton":
-            f, ev = self.core.fixed_function()
-            x, st = _newton_sparse(ev, x0, data, tol, max_iter, self.core.condensed(f))
+            asm = self.core.assembler(self.system, "fixed")
+            x, st = _newton_sparse(asm, x0, data, tol, max_iter, asm.condensed)
         else:
             x, st = _ipopt(self.core, x0, data, tol, max(max_iter, 100))
         label = f"collocation ({st['solver']}, ntst={self.ntst}, ncol={self.ncol})"
@@ -1013,8 +1634,8 @@ def _from_hopf(system: System, hp, ntst: int, ncol: int, scheme: str, mesh, solv
     phi = np.real(v[None, None, :] * np.exp(2j * np.pi * tn)[:, :, None])  # (N, m+1, n)
     Phi = phi[:, 1:, :].ravel()
     scale = max(1.0, float(np.max(np.abs(yeq))))
-    f_amp, ev = core.amp_function(k)
-    cs = core.condensed(f_amp)
+    ev = core.assembler(base, "amp", k)
+    cs = ev.condensed
     h = np.diff(col.mesh)
     pv_other = np.delete(base.param_vector(), k)
     history = []

@@ -239,6 +239,48 @@ def test_continuation_interface(vdp, vdp_sim):
     assert again.period == pytest.approx(last.period, abs=1e-9)
 
 
+def test_fast_assembly_and_condensation_paths(brake20, brake20_sim):
+    # numpy-assembled residual/Jacobian against CasADi's Jacobian of the symbolic residual, off the
+    # orbit; every path of the condensed solver (K-state elimination or not, recursion or sparse
+    # LU) against a sparse LU of the bordered Jacobian; the monodromy with and without the cache
+    from casquealer.floquet import monodromy_condensation
+
+    col = Collocation(brake20, ntst=12, ncol=4, param="kx")
+    fast = col.problem()
+    orb = periodic_orbit(brake20, brake20_sim, ntst=12)
+    x0, d0 = col.pack(orb), col.data_value(orb)
+    x1 = x0 * (1 + 0.01 * np.random.default_rng(3).normal(size=len(x0)))
+    generic = CasadiResidual(col.x, col.residual, col.data, sparse=True)
+    r1, J1 = generic.evaluate(x1, d0)
+    r2, J2 = fast.evaluate(x1, d0)
+    assert np.max(np.abs(r1 - r2)) <= 1e-12 * max(1.0, np.max(np.abs(r1))) and abs(J1 - J2).max() < 1e-12
+    rng = np.random.default_rng(4)
+    row, rhs = rng.normal(size=len(x1)), rng.normal(size=len(x1))
+    ref = spla.splu(sp.vstack([J2, sp.csr_matrix(row[None, :])], format="csc")).solve(rhs)
+    cs = fast.condensed
+    assert cs.kinematic  # the displacements are eliminated first
+    for kin, rec in [(True, True), (True, False), (False, True), (False, False)]:
+        saved = cs._Ekk
+        cs._Ekk, cs.recursion = (saved if kin else None), rec
+        try:
+            dx = fast.solve_bordered(J2, row, rhs)
+        finally:
+            cs._Ekk, cs.recursion = saved, True
+        assert np.max(np.abs(dx - ref)) < 1e-10 * np.max(np.abs(ref))
+    _, J0 = fast.evaluate(x0, d0)
+    fast._mono.clear()
+    M_direct = fast.monodromy(J0)  # nothing cached: condensation from the nonzeros
+    fast.solve_bordered(J0, row, np.r_[np.zeros(len(x0) - 1), 1.0])  # a tangent-like solve fills the cache
+    assert np.max(np.abs(fast.monodromy(J0) - M_direct)) < 1e-12
+    assert np.max(np.abs(fast.monodromy_at(x0, d0) - M_direct)) < 1e-12
+    assert np.max(np.abs(M_direct - monodromy_condensation(orb))) < 1e-10
+    # uniform samples without building the orbit: the orbit's own interpolation
+    for c in (col, Collocation(brake20, ntst=7, ncol=3, scheme="radau", param="kx")):
+        xr = c.pack(orb)
+        ref_s = c.orbit(xr).sample(64)[1]
+        assert np.max(np.abs(c.samples(xr, 64) - ref_s)) < 1e-13 * np.max(np.abs(ref_s))
+
+
 def test_orbit_dict_roundtrip(vdp, vdp_sim, tmp_path):
     orb = periodic_orbit(vdp, vdp_sim, ntst=20)
     path = tmp_path / "orbit.json"
