@@ -231,6 +231,17 @@ def branch_monodromy(col, x: np.ndarray) -> np.ndarray:
     return problem.monodromy(J)
 
 
+def _secondary_stability(br: Branch, problem, datas) -> Branch:
+    """Floquet multipliers (condensation) on every point of a switched branch."""
+    from .periodic import _attach_stability
+
+    results = []
+    for x, d in zip(br.x, datas):
+        _, Jx = problem.evaluate(x, d)
+        results.append(FloquetResult.from_monodromy(problem.monodromy(Jx), "condensation"))
+    return _attach_stability(br, results, {"stability_method": "Floquet multipliers: condensation"})
+
+
 def _doubled_guess(col, x_pd: np.ndarray, h: float):
     """Orbit of period 2T through a period-doubling point: y(2s mod 1) + h delta(s), with
     delta(s) = Phi(2s) v on the first half and -Phi(2s - 1) v on the second (v: the Floquet
@@ -270,7 +281,7 @@ def _doubled_guess(col, x_pd: np.ndarray, h: float):
 def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max):
     """The period-2 branch born at a period doubling, by collocation on 2 ntst intervals."""
     from .collocation import Collocation
-    from .periodic import _assemble, _attach_stability, _merge, signal_measures
+    from .periodic import _assemble, _merge, signal_measures
 
     opts = branch.meta["options"]
     base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
@@ -303,11 +314,7 @@ def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max)
     meta = {"options": dict(opts, ntst=2 * opts["ntst"]), "origin": {"period_doubling": change.value, "h": h}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,
                    lambda x: 2 * np.pi / x[nY], meta, False, None, False, None)
-    results = []
-    for x, d in zip(br.x, datas):
-        _, Jx = problem.evaluate(x, d)
-        results.append(FloquetResult.from_monodromy(problem.monodromy(Jx), "condensation"))
-    return _attach_stability(br, results, {"stability_method": "Floquet multipliers: condensation"})
+    return _secondary_stability(br, problem, datas)
 
 
 def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-2, max_steps: int = 400,
@@ -386,10 +393,4 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
     meta = {"options": opts, "origin": {"branch_point": change.value, "h": h, "singular_values": sv[-3:].tolist()}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,
                    lambda x: 2 * np.pi / x[nY], meta, False, None, False, None)
-    results = []
-    for x, d in zip(br.x, datas):
-        _, Jx = problem.evaluate(x, d)
-        results.append(FloquetResult.from_monodromy(problem.monodromy(Jx), "condensation"))
-    from .periodic import _attach_stability
-
-    return _attach_stability(br, results, {"stability_method": "Floquet multipliers: condensation"})
+    return _secondary_stability(br, problem, datas)
