@@ -56,7 +56,9 @@ def _jsonable(obj: Any) -> Any:
         return bool(obj)
     if isinstance(obj, complex):
         return [obj.real, obj.imag]
-    return obj
+    if isinstance(obj, (int, float, str, bool)) or obj is None:
+        return obj
+    return repr(obj)
 
 
 @dataclass

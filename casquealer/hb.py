@@ -149,42 +149,32 @@ class HarmonicBalance:
         j = (1 if self.constant else 0) + 2 * self.harmonics.index(h)
         return X[j] - 1j * X[j + 1]
 
+    def basis(self, n: int, derivative: bool = False) -> np.ndarray:
+        """Inverse-DFT matrix (n, n_coef) on n uniform samples of theta in [0, 2 pi): samples of the
+        signal (or of its d/dtheta with ``derivative``) are ``basis @ X``."""
+        th = 2 * np.pi * np.arange(n) / n
+        cols = [np.zeros(n) if derivative else np.ones(n)] if self.constant else []
+        for h in self.harmonics:
+            cols += [-h * np.sin(h * th), h * np.cos(h * th)] if derivative else [np.cos(h * th), np.sin(h * th)]
+        return np.column_stack(cols)
+
     def _build_dft(self) -> None:
         N = self.n_time
-        th = 2 * np.pi * np.arange(N) / N
-        cols, dcols, rows = [], [], []
+        self.E = self.basis(N)                  # samples = E @ X
+        self.Ed = self.basis(N, derivative=True)  # d/dtheta samples = Ed @ X
+        scale = np.full(self.E.shape[1], 2.0 / N)
         if self.constant:
-            cols.append(np.ones(N))
-            dcols.append(np.zeros(N))
-            rows.append(np.ones(N) / N)
-        for h in self.harmonics:
-            cols += [np.cos(h * th), np.sin(h * th)]
-            dcols += [-h * np.sin(h * th), h * np.cos(h * th)]
-            rows += [2 * np.cos(h * th) / N, 2 * np.sin(h * th) / N]
-        self.E = np.column_stack(cols)        # samples = E @ X
-        self.Ed = np.column_stack(dcols)      # d/dtheta samples = Ed @ X
-        self.P = np.vstack(rows)              # coefficients = P @ samples
+            scale[0] = 1.0 / N
+        self.P = (self.E * scale).T             # coefficients = P @ samples (forward DFT: 1/N, 2/N cos, 2/N sin)
 
     def time_samples(self, x: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(theta, q) with q of shape (n, n_dof) on n uniform samples of one period."""
         n = n or self.n_time
-        th = 2 * np.pi * np.arange(n) / n
-        cols = []
-        if self.constant:
-            cols.append(np.ones(n))
-        for h in self.harmonics:
-            cols += [np.cos(h * th), np.sin(h * th)]
-        return th, np.column_stack(cols) @ self.coefficients(x)
+        return 2 * np.pi * np.arange(n) / n, self.basis(n) @ self.coefficients(x)
 
     def velocity_samples(self, x: np.ndarray, omega: float, n: int | None = None) -> np.ndarray:
-        n = n or self.n_time
-        th = 2 * np.pi * np.arange(n) / n
-        cols = []
-        if self.constant:
-            cols.append(np.zeros(n))
-        for h in self.harmonics:
-            cols += [-h * np.sin(h * th), h * np.cos(h * th)]
-        return omega * np.column_stack(cols) @ self.coefficients(x)
+        """Velocity samples q' = omega dq/dtheta, shape (n, n_dof)."""
+        return omega * self.basis(n or self.n_time, derivative=True) @ self.coefficients(x)
 
     # -- symbolic residual -----------------------------------------------------------------------
     def balance(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:

@@ -26,27 +26,9 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .branch import _jsonable
+
 __all__ = ["PeriodicOrbit"]
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value)
-    if isinstance(value, (int, str)) or value is None:
-        return value
-    if isinstance(value, complex):
-        return [value.real, value.imag]
-    return repr(value)
 
 
 @dataclass(eq=False)
