@@ -630,9 +630,16 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
             return "the start orbit collapsed to the equilibrium (trivial solution rejected)"
         return None
 
+    eq_cache: dict = {}
+
     def deviation(x):
-        yeq_x = base.with_params(**{param: float(x[-1])}).equilibrium()
-        return x[:nY] - np.tile(yeq_x, nY // nst)
+        pval = float(x[-1])
+        yeq_x = eq_cache.get(pval)
+        if yeq_x is None:
+            if len(eq_cache) > 8:
+                eq_cache.clear()
+            yeq_x = eq_cache[pval] = base.with_params(**{param: pval}).equilibrium()
+        return (x[:nY].reshape(-1, nst) - yeq_x).ravel()
 
     monitor_factory = _returned_monitor(deviation if from_hopf else (lambda x: np.ones(1)), weights[:nY] if from_hopf
                                         else np.ones(1), amplitude_bound, lambda x: np.max(np.abs(x[:nY])))
@@ -650,7 +657,7 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
     a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
 
     def measure(x):
-        _, Y = col.orbit(x).sample(N_MEASURE)
+        Y = col.samples(x, N_MEASURE)
         return signal_measures(Y[:, :ndof], a_joint)
 
     meta = {"options": {"ntst": ntst, "ncol": ncol, "scheme": scheme}, "build_time": build_time,
@@ -671,8 +678,7 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
             if returned and i == len(br) - 1:
                 results.append(None)
                 continue
-            _, J = problem.evaluate(x, d)
-            results.append(FloquetResult.from_monodromy(problem.monodromy(J), "condensation"))
+            results.append(FloquetResult.from_monodromy(problem.monodromy_at(x, d), "condensation"))
         _attach_stability(br, results, {"stability_method": "Floquet multipliers: monodromy of the collocation "
                                                             "equations by condensation",
                                         "floquet_time": time.perf_counter() - t1})
