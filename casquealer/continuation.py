@@ -71,17 +71,21 @@ class CasadiResidual:
         (collocation) override this with a faster solver."""
         return _solve(_append_row(J, np.ravel(extra_rows)), rhs)
 
+    def _build_ipopt(self, tol: float):
+        """The IPOPT feasibility solver of :meth:`ipopt_correct` (p = [data, c, beta])."""
+        x, res, dat = self._symbols
+        cs = ca.SX.sym("c", self.n) if isinstance(x, ca.SX) else ca.MX.sym("c", self.n)
+        bs = ca.SX.sym("beta") if isinstance(x, ca.SX) else ca.MX.sym("beta")
+        pars = ca.vertcat(cs, bs) if dat is None else ca.vertcat(dat, cs, bs)
+        g = ca.vertcat(res, ca.dot(cs, x) - bs)
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+                "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 100}
+        return ca.nlpsol("corrector", "ipopt", {"x": x, "p": pars, "f": 0, "g": g}, opts)
+
     def ipopt_correct(self, x_guess: np.ndarray, data, c: np.ndarray, beta: float, tol: float):
         """Solve [F(x, data); c . x - beta] = 0 with IPOPT (feasibility problem, zero objective)."""
         if self._ipopt is None:
-            x, res, dat = self._symbols
-            cs = ca.SX.sym("c", self.n) if isinstance(x, ca.SX) else ca.MX.sym("c", self.n)
-            bs = ca.SX.sym("beta") if isinstance(x, ca.SX) else ca.MX.sym("beta")
-            pars = ca.vertcat(cs, bs) if dat is None else ca.vertcat(dat, cs, bs)
-            g = ca.vertcat(res, ca.dot(cs, x) - bs)
-            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-                    "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 100}
-            self._ipopt = ca.nlpsol("corrector", "ipopt", {"x": x, "p": pars, "f": 0, "g": g}, opts)
+            self._ipopt = self._build_ipopt(tol)
         pv = np.concatenate([c, [beta]]) if data is None else np.concatenate([np.ravel(data), c, [beta]])
         sol = self._ipopt(x0=x_guess, p=pv, lbg=0, ubg=0)
         st = self._ipopt.stats()
