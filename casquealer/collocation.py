@@ -1213,6 +1213,7 @@ class CollocationProblem(CasadiResidual):
         self._asm = col.core.assembler(col.system, "free", col.param_k)
         self.n = col.core.nY + 2
         self.m = col.core.nY + 1
+        self.orbit_size = col.core.nY
         self.has_data = True
         self.sparse = True
         self._pattern = self._asm.sparsity

@@ -51,9 +51,16 @@ class CasadiResidual:
         Fixed data the residual depends on (reference orbit of a phase condition, ...).
     sparse : bool
         Return the Jacobian as a scipy CSC matrix (large systems) instead of a dense array.
+    orbit_size : int
+        Number of leading unknowns that carry the orbit (Fourier coefficients, node values),
+        in whose units the residual is: the corrector tolerance is scaled by their size
+        (:meth:`tolerance_scale`). 0 (default): absolute tolerance.
     """
 
-    def __init__(self, x, residual, data=None, sparse: bool | None = None):
+    #: leading unknowns whose size scales the corrector tolerance (0: absolute tolerance)
+    orbit_size: int = 0
+
+    def __init__(self, x, residual, data=None, sparse: bool | None = None, orbit_size: int = 0):
         ins = [x] if data is None else [x, data]
         self.n = x.numel()
         self.m = residual.numel()
@@ -65,6 +72,7 @@ class CasadiResidual:
         self._pattern = J.sparsity()
         self._symbols = (x, residual, data)
         self._ipopt = None
+        self.orbit_size = orbit_size
 
     def solve_bordered(self, J, extra_rows: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Solve [J; extra_rows] dx = rhs (one dense extra row). Discretisations with structure
@@ -94,6 +102,14 @@ class CasadiResidual:
         res_norm = float(np.linalg.norm(r, np.inf))
         return xs, {"iterations": int(st.get("iter_count", -1)), "residual": res_norm,
                     "converged": bool(st.get("success", False)) and res_norm <= 10 * tol, "solver": "ipopt"}
+
+    def tolerance_scale(self, x: np.ndarray) -> float:
+        """Scale s(x) = max(1, |x[:orbit_size]|_inf) of the corrector tolerance |F|_inf <= tol * s(x):
+        residuals in the units of an orbit's unknowns get a tolerance relative to the orbit's
+        size, so that large orbits are not solved to more digits than small ones."""
+        if not self.orbit_size:
+            return 1.0
+        return max(1.0, float(np.max(np.abs(x[:self.orbit_size]))))
 
     def _args(self, x, data):
         return (x,) if not self.has_data else (x, data)
@@ -177,7 +193,9 @@ class ContinuationOptions:
     bounds : (float, float) or None
         Stop when the parameter leaves this interval (the last point is placed on the bound).
     newton_tol, newton_max_iter : float, int
-        Corrector tolerance (|F|_inf) and iteration limit.
+        Corrector tolerance and iteration limit: |F|_inf <= newton_tol * s(x) with the scale
+        s = ``problem.tolerance_scale(x)`` (1 by default, i.e. absolute; HB and collocation:
+        max(1, size of the orbit's unknowns), as their residuals are in those units).
     max_angle : float
         Largest angle (radians) between successive tangents before the step is refused.
     corner_ds : float
@@ -327,8 +345,8 @@ def _correct(problem: CasadiResidual, data, x_guess: np.ndarray, c: np.ndarray, 
         r, J = problem.evaluate(xx, data)
         return np.append(r, np.dot(c, xx) - beta), J
 
-    return newton(system, x_guess, tol=opt.newton_tol, max_iter=max_iter or opt.newton_max_iter,
-                  solve=lambda J, b: problem.solve_bordered(J, c, b))
+    return newton(system, x_guess, tol=opt.newton_tol * problem.tolerance_scale(x_guess),
+                  max_iter=max_iter or opt.newton_max_iter, solve=lambda J, b: problem.solve_bordered(J, c, b))
 
 
 def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *, direction: float = 1.0,

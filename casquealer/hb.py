@@ -262,7 +262,7 @@ class HarmonicBalance:
         cache = self.model._shared
         if key not in cache:
             x, d, r = self.residual_function(param)
-            cache[key] = CasadiResidual(x, r, d, sparse=False)
+            cache[key] = CasadiResidual(x, r, d, sparse=False, orbit_size=self.n_coef_total)
         return cache[key]
 
     def balance_function(self) -> ca.Function:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import casquealer as cq
+from casquealer.reports import BranchCorrector, branch_segment
 
 
 @pytest.fixture(scope="module")
@@ -35,11 +36,18 @@ def test_collocation_and_hb135_agree_on_the_kx_branch(kx_col, poly):
     hb = cq.continue_hb(poly, "kx", start=hp, harmonics=[1, 3, 5, 7, 9], bounds=(3.0, 40.0), stability=False)
     for f_hb, f_col in zip(sorted(f.value for f in hb.folds), sorted(f.value for f in kx_col.folds)):
         assert abs(f_hb - f_col) < 1e-5
-    # at kx = 20 on the stable part: amplitudes agree to the HB truncation error
+    # at kx = 20 on the stable part (between the folds): each branch's own equations solved at
+    # kx = 20, so that the comparison carries no interpolation error; amplitudes agree to the HB
+    # truncation error
     def at(br, kx):
-        sel = (np.arange(len(br)) > len(br) // 3) & (br.amplitude("x") < 5)
-        o = np.argsort(br.param[sel])
-        return np.interp(kx, br.param[sel][o], br.amplitude("y")[sel][o]), np.interp(kx, br.param[sel][o], br.omega[sel][o])
+        seg = branch_segment(br, after_fold=0, before_fold=1)
+        i = seg[np.searchsorted(br.param[seg], kx) - 1] if br.param[seg[0]] < br.param[seg[-1]] else \
+            seg[np.searchsorted(-br.param[seg], -kx) - 1]
+        corr = BranchCorrector(br, poly)
+        x, _, res = corr.solve(kx, i, i + 1)
+        assert res < 1e-9
+        return corr.measures(x)[0][1], corr.omega(x)
+
     a_hb, w_hb = at(hb, 20.0)
     a_c, w_c = at(kx_col, 20.0)
     assert abs(a_hb - a_c) / a_c < 2e-3 and abs(w_hb - w_c) / w_c < 1e-4
@@ -81,11 +89,14 @@ def test_collocation_started_from_an_hb_solution(poly):
     # initial orbit for collocation from an HB {1,3,5} point: same orbit to the HB truncation error
     hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
     hb = cq.continue_hb(poly, "kx", start=hp, harmonics=[1, 3, 5], bounds=(3.0, 40.0), stability=False)
-    i = int(np.argmin(np.abs(hb.param - 15.0) + 100 * (np.arange(len(hb)) < 150)))
+    seg = branch_segment(hb, after_fold=0, before_fold=1)  # the stable part
+    i = int(seg[np.argmin(np.abs(hb.param[seg] - 15.0))])
+    p0 = float(hb.param[i])
     orbit = hb.orbit(i, poly)
     assert orbit.period == pytest.approx(2 * np.pi / hb.omega[i])
     col = cq.periodic_orbit(poly.with_params(kx=float(hb.param[i])), orbit, ntst=30)
     assert col.period == pytest.approx(orbit.period, rel=1e-4)
     assert col.amplitude("x") == pytest.approx(hb.amplitude("x")[i], rel=1e-3)
-    br = cq.continue_collocation(poly, "kx", orbit, ntst=30, bounds=(14.0, 16.0), direction="both", stability=False)
-    assert br.param.min() == pytest.approx(14.0) and br.param.max() == pytest.approx(16.0)
+    br = cq.continue_collocation(poly, "kx", orbit, ntst=30, bounds=(p0 - 1.0, p0 + 1.0), direction="both",
+                                 stability=False)
+    assert br.param.min() == pytest.approx(p0 - 1.0) and br.param.max() == pytest.approx(p0 + 1.0)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import casquealer as cq
+from casquealer.reports import branch_segment
 from casquealer.errors import CasquealerError, ConvergenceError, ParameterError
 from casquealer.hb import HarmonicBalance, solve_hb_paper_closure
 
@@ -121,7 +122,8 @@ def test_stored_points_solve_the_equation_of_motion(kx_branch, poly):
         x = kx_branch.x[i]
         m = poly.with_params(kx=x[-1])
         assert eom_projection(m, hb, x[:-2], x[-2]) < 1e-8
-    assert max(s["residual"] for s in kx_branch.stats) < 1e-9
+    # the corrector's tolerance is 1e-10 relative to the size of the Fourier coefficients
+    assert max(s["residual"] / max(1.0, np.abs(x[:-2]).max()) for s, x in zip(kx_branch.stats, kx_branch.x)) < 1e-9
 
 
 def test_hb_converges_with_harmonics(poly):
@@ -175,7 +177,8 @@ def test_paper_closure_agrees_on_hb1(kx_branch, poly):
     # the paper's closure (eqs. C.11-C.12) and the phase-condition HB give the same HB {1} orbits
     # near the Hopf points and on the steep branch near kx = 7 ...
     br = kx_branch
-    near_upper_hopf = int(np.argmin(np.abs(br.amplitude("x") - 0.3) + 100 * (np.arange(len(br)) < len(br) - 20)))
+    last = branch_segment(br, after_fold=-1)  # from the fold near 33 down to the upper Hopf point
+    near_upper_hopf = int(last[np.argmin(np.abs(br.amplitude("x")[last] - 0.3))])
     for i in (3, 10, 60, near_upper_hopf):
         x, sol = _closure_at(poly, br, i, "max")
         assert sol["f1_norm"] < 1e-9 and abs(sol["f2"]) < 1e-9
