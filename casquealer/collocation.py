@@ -1246,26 +1246,18 @@ class CollocationProblem(CasadiResidual):
     def _symbols(self):
         return self._casadi()["symbols"]
 
-    def ipopt_correct(self, x_guess: np.ndarray, data, c: np.ndarray, beta: float, tol: float):
+    def _build_ipopt(self, tol: float):
         """IPOPT corrector of the continuation engine: [F(x, data); c . x - beta] = 0, zero
-        objective, with the supplied row-block Jacobian (see :meth:`_Core.residual_function`)."""
-        if self._ipopt is None:
-            x, _, dat = self._symbols
-            cs, bs = ca.SX.sym("c", self.n), ca.SX.sym("beta")
-            g = self._core.residual_function(x, dat, ca.dot(cs, x) - bs, ca.vertcat(cs, bs), "g_arc")
-            X, P = ca.MX.sym("x", self.n), ca.MX.sym("p", g.size1_in(1))
-            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-                    "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 100,
-                    "ipopt.hessian_approximation": "limited-memory"}
-            self._ipopt = ca.nlpsol("corrector", "ipopt", {"x": X, "p": P, "f": 0, "g": g(X, P)}, opts)
-        pv = np.concatenate([np.ravel(data), c, [beta]])
-        sol = self._ipopt(x0=x_guess, p=pv, lbg=0, ubg=0)
-        st = self._ipopt.stats()
-        xs = np.asarray(sol["x"]).ravel()
-        r = np.append(self.residual(xs, data), np.dot(c, xs) - beta)
-        res_norm = float(np.linalg.norm(r, np.inf))
-        return xs, {"iterations": int(st.get("iter_count", -1)), "residual": res_norm,
-                    "converged": bool(st.get("success", False)) and res_norm <= 10 * tol, "solver": "ipopt"}
+        objective, with the supplied row-block Jacobian (see :meth:`_Core.residual_function`);
+        the solve itself is the base class's :meth:`ipopt_correct`."""
+        x, _, dat = self._symbols
+        cs, bs = ca.SX.sym("c", self.n), ca.SX.sym("beta")
+        g = self._core.residual_function(x, dat, ca.dot(cs, x) - bs, ca.vertcat(cs, bs), "g_arc")
+        X, P = ca.MX.sym("x", self.n), ca.MX.sym("p", g.size1_in(1))
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+                "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 100,
+                "ipopt.hessian_approximation": "limited-memory"}
+        return ca.nlpsol("corrector", "ipopt", {"x": X, "p": P, "f": 0, "g": g(X, P)}, opts)
 
     @property
     def condensed(self) -> CondensedSolver:
