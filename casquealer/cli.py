@@ -130,6 +130,10 @@ def _run_studies(studies, out: Path, quick: bool, report: bool = False) -> int:
         line = f"[{st.name}] {status} ({res.elapsed:.1f} s)"
         print(line, flush=True)
         log.append(line)
+        if report:
+            from .reproduction import solver_statistics
+
+            log.extend(solver_statistics(res))
         if res.error:
             failed += 1
             continue
@@ -140,10 +144,11 @@ def _run_studies(studies, out: Path, quick: bool, report: bool = False) -> int:
     wall = time.perf_counter() - t_all
     print(f"{len(studies) - failed}/{len(studies)} studies succeeded in {wall:.1f} s; results in {out}")
     if report:
-        from .reproduction import write_report
+        from .reproduction import write_report, write_summary
 
         out.mkdir(parents=True, exist_ok=True)
         (out / "log.txt").write_text("\n".join(log + [f"total {wall:.1f} s"]) + "\n")
+        write_summary(results, out, quick, wall)
         md, html_path = write_report(studies, results, out, quick, wall)
         print(f"report: {md} and {html_path}")
     return 1 if failed else 0

@@ -62,6 +62,14 @@ class StudyResult:
                              for c in self.comparisons]
         return d
 
+    @classmethod
+    def from_json(cls, d: dict) -> "StudyResult":
+        """Inverse of :meth:`to_json` (the derived ``difference`` and ``ok`` are recomputed)."""
+        fields = {f: d[f] for f in ("name", "files", "summary", "elapsed", "error") if f in d}
+        comps = [Comparison(**{k: c[k] for k in ("quantity", "paper", "computed", "tolerance", "method", "note") if k in c})
+                 for c in d.get("comparisons", [])]
+        return cls(comparisons=comps, **fields)
+
 
 @dataclass
 class Study:
