@@ -68,17 +68,23 @@ def hopf_curve_family(model: System, params: Sequence[str], bounds: dict, family
 
 
 def branches_from_hopf_points(model, param: str, bounds: Sequence[float], harmonics: Sequence[int] = (1,),
-                              hopf_bounds: Sequence[float] | None = None, **kw) -> list:
-    """HB branches from every Hopf point of ``model`` in ``param``; a branch that ends on another
-    Hopf point (it connects the two) is not computed again from that one."""
-    from .periodic import continue_hb
+                              hopf_bounds: Sequence[float] | None = None, method: str = "hb", **kw) -> list:
+    """Branches from every Hopf point of ``model`` in ``param``, by HB (``harmonics``) or
+    ``method="collocation"`` (``kw`` go to :func:`continue_collocation`); a branch that ends on
+    another Hopf point (it connects the two) is not computed again from that one."""
+    from .periodic import continue_collocation, continue_hb
 
+    if method not in ("hb", "collocation"):
+        raise ValueError(f"method must be 'hb' or 'collocation', got {method!r}")
     hps = hopf_points(model, param, hopf_bounds or bounds)
     branches, done = [], []
     for hp in hps:
         if any(abs(hp.value - v) < 1e-6 * max(1.0, abs(v)) for v in done):
             continue
-        br = continue_hb(model, param, hp, harmonics=harmonics, bounds=tuple(bounds), **kw)
+        if method == "hb":
+            br = continue_hb(model, param, hp, harmonics=harmonics, bounds=tuple(bounds), **kw)
+        else:
+            br = continue_collocation(model, param, hp, bounds=tuple(bounds), **kw)
         branches.append(br)
         done += [s.value for s in br.special if s.kind == "hopf"]
     return branches
