@@ -17,7 +17,6 @@ import statistics
 import time
 import tracemalloc
 
-import numpy as np
 
 import casquealer as cq
 from casquealer.hb import HarmonicBalance

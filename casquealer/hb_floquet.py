@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .floquet import FloquetResult
 from .hb import HarmonicBalance, _ParamView
 from .mechanical import MechanicalModel
 
@@ -62,7 +63,7 @@ class HBFloquet:
     trivial_error: float
     stable: bool
     agree: bool
-    result: "FloquetResult" = field(repr=False, default=None)
+    result: FloquetResult | None = field(repr=False, default=None)
     info: dict = field(default_factory=dict)
 
     @property

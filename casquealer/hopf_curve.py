@@ -12,6 +12,7 @@ unknowns: a curve, continued by pseudo-arclength from a Hopf point of a one-para
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import casadi as ca
@@ -47,7 +48,7 @@ class HopfCurve:
     stop_reason: str
     fixed: dict = field(default_factory=dict)
 
-    def to_csv(self, path) -> "Path":
+    def to_csv(self, path) -> Path:
         from .io import write_csv
 
         return write_csv(path, {self.params[0]: self.p1, self.params[1]: self.p2, "omega": self.omega},

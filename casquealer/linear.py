@@ -10,6 +10,7 @@ A v = i omega v (exact CasADi derivatives), which gives the parameter to ~1e-12.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import casadi as ca
@@ -74,7 +75,7 @@ class Sweep:
     def unstable(self) -> np.ndarray:
         return self.max_real > 0
 
-    def to_csv(self, path) -> "Path":
+    def to_csv(self, path) -> Path:
         """Write the parameter and the real and imaginary parts of every eigenvalue."""
         from .io import write_csv
 

@@ -31,7 +31,7 @@ def run(out, quick=False):
             lam = (10.0 - c.p2[i]) / (c.p2[i + 1] - c.p2[i])
             kx = c.p1[i] + lam * (c.p1[i + 1] - c.p1[i])
             paper = 7.6 if kx < 20 else 32.3
-            comps.append(Comparison(f"Hopf curve mu=0.65 crosses k_lin=10 at kx", paper, kx, 0.05,
+            comps.append(Comparison("Hopf curve mu=0.65 crosses k_lin=10 at kx", paper, kx, 0.05,
                                     "Hopf-system continuation (linear interpolation between points)"))
     return StudyResult("fig03", files, comps, "\n".join(lines))
 

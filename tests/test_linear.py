@@ -5,7 +5,7 @@ import pytest
 
 import casquealer as cq
 from casquealer.errors import ParameterError
-from casquealer.hopf_curve import hopf_curve, hopf_curves
+from casquealer.hopf_curve import hopf_curves
 
 
 def test_mu_hopf_point_paper_fig2(poly):
