@@ -313,7 +313,7 @@ def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max)
 
     meta = {"options": dict(opts, ntst=2 * opts["ntst"]), "origin": {"period_doubling": change.value, "h": h}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,
-                   lambda x: 2 * np.pi / x[nY], meta, False, None, False, None)
+                   lambda x: 2 * np.pi / x[nY], meta, False, None, (False, False), None)
     return _secondary_stability(br, problem, datas)
 
 
@@ -392,5 +392,5 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
 
     meta = {"options": opts, "origin": {"branch_point": change.value, "h": h, "singular_values": sv[-3:].tolist()}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,
-                   lambda x: 2 * np.pi / x[nY], meta, False, None, False, None)
+                   lambda x: 2 * np.pi / x[nY], meta, False, None, (False, False), None)
     return _secondary_stability(br, problem, datas)

@@ -61,8 +61,32 @@ def _jsonable(obj: Any) -> Any:
     return repr(obj)
 
 
+class SavedResult:
+    """Save/load of a result class with ``to_dict``, ``from_dict`` and ``to_csv``: ``.json`` keeps
+    everything (loads back unchanged), ``.csv`` the plotted columns."""
+
+    _what = "result"
+
+    def save(self, path: str | Path) -> Path:
+        """Save to ``.json`` (everything, loads back unchanged) or ``.csv`` (plotted columns)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.suffix == ".csv":
+            return self.to_csv(path)
+        path.write_text(json.dumps(self.to_dict()))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path):
+        """Load what :meth:`save` wrote as JSON."""
+        try:
+            return cls.from_dict(json.loads(Path(path).read_text()))
+        except (OSError, json.JSONDecodeError, KeyError) as exc:
+            raise CasquealerError(f"cannot load {cls._what} from {path}: {exc}") from None
+
+
 @dataclass
-class Branch:
+class Branch(SavedResult):
     """A branch of periodic solutions.
 
     Attributes
@@ -86,6 +110,8 @@ class Branch:
         Floquet multipliers per point, sorted by modulus (descending), once computed.
     stable : ndarray (n,) bool or None
     """
+
+    _what = "branch"
 
     param_name: str
     param: np.ndarray
@@ -187,23 +213,6 @@ class Branch:
             None if "stable" not in d else np.asarray(d["stable"], bool),
             None if "trivial_error" not in d else np.asarray(d["trivial_error"], float),
         )
-
-    def save(self, path: str | Path) -> Path:
-        """Save to ``.json`` (everything, loads back unchanged) or ``.csv`` (plotted columns)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".csv":
-            return self.to_csv(path)
-        path.write_text(json.dumps(self.to_dict()))
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> "Branch":
-        """Load a branch saved with :meth:`save` as JSON."""
-        try:
-            return cls.from_dict(json.loads(Path(path).read_text()))
-        except (OSError, json.JSONDecodeError, KeyError) as exc:
-            raise CasquealerError(f"cannot load branch from {path}: {exc}") from None
 
     def to_csv(self, path: str | Path) -> Path:
         cols = {self.param_name: self.param, "omega": self.omega}

@@ -55,17 +55,21 @@ class CasadiResidual:
         Number of leading unknowns that carry the orbit (Fourier coefficients, node values),
         in whose units the residual is: the corrector tolerance is scaled by their size
         (:meth:`tolerance_scale`). 0 (default): absolute tolerance.
+    blocks : sequence of SX or MX, optional
+        Row blocks whose concatenation is ``residual``, differentiated one by one (a dense row,
+        e.g. a phase condition, then does not spoil the sparsity colouring of the other blocks).
     """
 
     #: leading unknowns whose size scales the corrector tolerance (0: absolute tolerance)
     orbit_size: int = 0
 
-    def __init__(self, x, residual, data=None, sparse: bool | None = None, orbit_size: int = 0):
+    def __init__(self, x, residual, data=None, sparse: bool | None = None, orbit_size: int = 0,
+                 blocks=None):
         ins = [x] if data is None else [x, data]
         self.n = x.numel()
         self.m = residual.numel()
         self.has_data = data is not None
-        J = ca.jacobian(residual, x)
+        J = ca.jacobian(residual, x) if blocks is None else ca.vertcat(*[ca.jacobian(b, x) for b in blocks])
         self.fun = ca.Function("F", ins, [residual, J])
         self.res_fun = ca.Function("r", ins, [residual])
         self.sparse = (self.n > 200) if sparse is None else sparse
@@ -566,6 +570,38 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
 
     progress.close(stop_reason)
     return ContinuationResult(np.array(X), np.array(T), stats, special, stop_reason, closed, param_index, datas)
+
+
+@dataclass
+class JoinedCurve:
+    """One curve from the runs of a continuation in both directions (:func:`join_runs`).
+
+    ``parts`` pairs each run with ``remap(i, between=False)``, the position in ``x`` of its point
+    i (``between=True``: of a special point that lies between points i and i + 1, e.g. a fold)."""
+
+    x: np.ndarray
+    stats: list
+    data: list
+    stop_reason: str
+    closed: bool
+    parts: list
+
+
+def join_runs(runs: Sequence[ContinuationResult]) -> JoinedCurve:
+    """Join one run, or two runs from the same start in opposite directions: the second run is
+    reversed and put in front (the shared start point once), stop reasons "second / first"."""
+    if len(runs) == 1:
+        r = runs[0]
+        return JoinedCurve(r.x, list(r.stats), list(r.data), r.stop_reason, r.closed, [(r, lambda i, between=False: i)])
+    a, b = runs[1], runs[0]
+    off = len(a.x) - 1
+
+    def back(i, between=False):
+        return max(off - i - 1, 0) if between else off - i
+
+    return JoinedCurve(np.vstack([a.x[::-1], b.x[1:]]), a.stats[::-1] + b.stats[1:], a.data[::-1] + b.data[1:],
+                       f"{a.stop_reason} / {b.stop_reason}", a.closed or b.closed,
+                       [(a, back), (b, lambda i, between=False: i + off)])
 
 
 def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):

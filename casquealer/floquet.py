@@ -86,7 +86,7 @@ def stability_tolerance(trivial_error: float) -> float:
 
 @dataclass
 class FloquetResult:
-    """Floquet multipliers of one orbit.
+    """Floquet multipliers of one orbit (smooth or non-smooth).
 
     Attributes
     ----------
@@ -96,20 +96,30 @@ class FloquetResult:
         The multiplier closest to 1 (exactly 1 in exact arithmetic).
     trivial_error : float
         |trivial - 1|, the accuracy diagnostic.
-    nontrivial : ndarray, complex (n - 1,)
-        The others, sorted by modulus, descending.
+    nontrivial : ndarray, complex
+        The others (without the ``neutral`` ones), sorted by modulus, descending.
     max_nontrivial_abs : float
-        Largest |mu| among the nontrivial multipliers.
+        Largest |mu| among the nontrivial multipliers (also readable as ``max_nontrivial``).
     tol : float
-        Stability margin (:func:`stability_tolerance`).
+        Stability margin (:func:`stability_tolerance`, or a larger ``margin`` given to
+        :meth:`from_monodromy`).
     stable, unstable, marginal : bool
         All nontrivial |mu| < 1 - tol; some |mu| > 1 + tol; neither.
     monodromy : ndarray (n, n)
         The monodromy matrix at the orbit's point tau = 0.
     method : str
-        "condensation", "augmented" or "sensitivity".
+        "condensation", "augmented", "sensitivity", "event-driven saltation monodromy", ...
     time : float
         Wall time of the computation (s).
+    n_zero : int
+        Multipliers with |mu| < 1e-10 (for a non-smooth orbit with Jenkins joints: one exact
+        zero per slipping joint, the slider reset by the saltation matrix).
+    saltation : list of ndarray
+        The saltation matrices of the switching events, in time order (event-driven orbits).
+    neutral : ndarray, complex
+        Multipliers (~1) of known neutral directions, excluded from ``nontrivial`` and from the
+        verdict: e.g. the slider of a Jenkins joint that sticks during the whole period (the orbit
+        belongs to a family parametrised by the slider position).
     """
 
     multipliers: np.ndarray
@@ -124,21 +134,43 @@ class FloquetResult:
     monodromy: np.ndarray = field(repr=False)
     method: str = ""
     time: float = 0.0
+    n_zero: int = 0
+    saltation: list = field(default_factory=list, repr=False)
+    neutral: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=complex))
 
     @classmethod
-    def from_monodromy(cls, M: np.ndarray, method: str = "", elapsed: float = 0.0) -> "FloquetResult":
+    def from_monodromy(cls, M: np.ndarray, method: str = "", elapsed: float = 0.0, *, n_neutral: int = 0,
+                       saltation: Sequence[np.ndarray] = (), margin: float | None = None) -> "FloquetResult":
+        """Multipliers mu = eig(M): the trivial one is the closest to 1; with ``n_neutral`` > 0 the
+        next ``n_neutral`` closest to 1 are set aside as ``neutral``; the verdict uses
+        tol = max(stability_tolerance(|mu_trivial - 1|), margin)."""
         mu = np.linalg.eigvals(M).astype(complex)
         mu = mu[np.lexsort((-mu.imag, -np.abs(mu)))]
         k = int(np.argmin(np.abs(mu - 1.0)))
         trivial = complex(mu[k])
         err = float(abs(trivial - 1.0))
         rest = np.delete(mu, k)
+        neutral = np.zeros(0, dtype=complex)
+        if n_neutral:
+            idx = np.sort(np.argsort(np.abs(rest - 1.0), kind="stable")[:int(n_neutral)])
+            neutral, rest = rest[idx], np.delete(rest, idx)
         mx = float(np.max(np.abs(rest))) if len(rest) else 0.0
-        tol = stability_tolerance(err)
+        tol = stability_tolerance(err) if margin is None else max(float(margin), stability_tolerance(err))
         stable = bool(mx < 1.0 - tol)
         unstable = bool(mx > 1.0 + tol)
         return cls(mu, trivial, err, rest, mx, tol, stable, unstable, not (stable or unstable), np.asarray(M),
-                   method, elapsed)
+                   method, elapsed, int(np.sum(np.abs(mu) < 1e-10)), list(saltation), neutral)
+
+    @property
+    def max_nontrivial(self) -> float:
+        """Alias of :attr:`max_nontrivial_abs` (the name the event-driven code used)."""
+        return self.max_nontrivial_abs
+
+    def __str__(self) -> str:
+        mus = ", ".join(f"{m.real:+.6f}{m.imag:+.6f}j |{abs(m):.6f}|" for m in self.multipliers)
+        verdict = "stable" if self.stable else ("unstable" if self.unstable else "marginal")
+        return (f"Floquet multipliers [{mus}]; trivial error {self.trivial_error:.2e}; "
+                f"max |mu| nontrivial {self.max_nontrivial_abs:.6f} -> {verdict}")
 
     def exponents(self, period: float) -> np.ndarray:
         """Floquet exponents lambda = log(mu) / T (principal branch of the logarithm)."""
@@ -147,7 +179,8 @@ class FloquetResult:
     def to_dict(self) -> dict:
         return {"multipliers_re": self.multipliers.real.tolist(), "multipliers_im": self.multipliers.imag.tolist(),
                 "trivial_error": self.trivial_error, "max_nontrivial_abs": self.max_nontrivial_abs,
-                "tol": self.tol, "stable": self.stable, "unstable": self.unstable, "method": self.method}
+                "tol": self.tol, "stable": self.stable, "unstable": self.unstable, "method": self.method,
+                "n_zero": self.n_zero, "neutral_re": self.neutral.real.tolist(), "neutral_im": self.neutral.imag.tolist()}
 
 
 # ------------------------------------------------------------------------------------------

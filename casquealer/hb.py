@@ -37,7 +37,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .errors import CasquealerError, ConvergenceError, ParameterError
+from .errors import CasquealerError, ParameterError
 from .mechanical import MechanicalModel
 
 __all__ = ["HarmonicBalance", "default_n_time"]
@@ -87,6 +87,12 @@ class HarmonicBalance:
         reference orbit (the previous branch point), sum_{d,h} h (a_h b_h^ref - b_h a_h^ref) = 0,
         the Fourier form of AUTO's integral condition; robust when any one DOF's amplitude
         passes through zero along a branch. ``"dof"``: b_{h1,k} = 0 for the phase DOF k.
+    forces : {"aft", "describing"}
+        How the joint forces' Fourier coefficients are computed. ``"aft"`` (default): alternating
+        frequency-time method on ``n_time`` samples. ``"describing"``: the joints' closed-form
+        describing functions (:mod:`casquealer.describing`), the exact HB {1} (one harmonic, no
+        constant term) with no sampling error; smooth where the sampled AFT of a non-smooth
+        joint has kinks.
 
     Unknown vector of the continuation problem: ``x = [coefficients, omega, param]`` with the
     coefficients ordered as ``X[j, d]`` (coefficient j = c0, a_h1, b_h1, a_h2, ... of DOF d),
@@ -94,9 +100,12 @@ class HarmonicBalance:
     """
 
     def __init__(self, model: MechanicalModel, harmonics: Sequence[int] = (1,), constant: bool | None = None,
-                 n_time: int | None = None, phase_dof: str | int = 0, phase: str = "integral"):
+                 n_time: int | None = None, phase_dof: str | int = 0, phase: str = "integral",
+                 forces: str = "aft"):
         if not isinstance(model, MechanicalModel):
             raise CasquealerError("harmonic balance needs a MechanicalModel (second-order form with joints)")
+        if forces not in ("aft", "describing"):
+            raise ParameterError(f"forces must be 'aft' or 'describing', got {forces!r}")
         hs = sorted({int(h) for h in harmonics})
         if not hs or hs[0] < 0:
             raise ParameterError(f"harmonics must be non-negative integers, got {list(harmonics)}")
@@ -104,6 +113,15 @@ class HarmonicBalance:
         hs = [h for h in hs if h > 0]
         if not hs:
             raise ParameterError("harmonic balance needs at least one harmonic > 0")
+        if forces == "describing":
+            from .describing import has_describing_function
+
+            if hs != [1] or has0 or constant:
+                raise ParameterError("forces='describing' is the exact HB {1}: harmonics [1], no constant term")
+            bad = [j.describe() for j in model.joints if not has_describing_function(j)]
+            if bad:
+                raise ParameterError(f"no closed-form describing function for {', '.join(bad)}; use forces='aft'")
+            constant = False
         if constant is None:
             fext = model.numeric_matrices()["f_ext"]
             odd = all(type(j).__name__ == "PolynomialJoint" for j in model.joints)
@@ -119,6 +137,7 @@ class HarmonicBalance:
         if phase not in ("integral", "dof"):
             raise ParameterError(f"phase must be 'integral' or 'dof', got {phase!r}")
         self.phase = phase
+        self.forces = forces
         self.layout = _Layout(model.n_dof, self.constant, self.harmonics)
         self._build_dft()
 
@@ -177,18 +196,27 @@ class HarmonicBalance:
         return omega * self.basis(n or self.n_time, derivative=True) @ self.coefficients(x)
 
     # -- symbolic residual -----------------------------------------------------------------------
-    def balance(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:
-        """Harmonic-balance residual (n_coef * n_dof,) for coefficients X (n_coef x n_dof)."""
+    def joint_force_coefficients(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:
+        """Fourier coefficients (n_coef, n_joints) of the joint forces for coefficients X (n_coef x
+        n_dof): AFT (forces="aft") or the joints' describing functions (forces="describing")."""
         model = self.model
-        M, C, K, fext, A = model.matrices(p)
-        E, Ed, P = ca.DM(self.E), ca.DM(self.Ed), ca.DM(self.P)
-        Q = ca.mtimes(E, X)                    # (N, n_dof) displacement samples
-        Qd = omega * ca.mtimes(Ed, X)          # velocity samples
-        U = ca.mtimes(Q, A)                    # (N, n_joints) joint deflections
-        Ud = ca.mtimes(Qd, A)
+        A = model.matrices(p)[4]
         psym = _ParamView(model.param_names, p)
+        if self.forces == "describing":
+            return self._describing_forces(ca.mtimes(X, A), omega, psym)
+        U = ca.mtimes(ca.mtimes(ca.DM(self.E), X), A)              # (N, n_joints) joint deflection samples
+        Ud = omega * ca.mtimes(ca.mtimes(ca.DM(self.Ed), X), A)    # and their rates
         Fs = ca.horzcat(*[att.joint.periodic_force(U[:, j], Ud[:, j], psym) for j, att in enumerate(model.attachments)])
-        Fnl = ca.mtimes(ca.mtimes(P, Fs), A.T)  # (n_coef, n_dof) coefficients of f_nl
+        return ca.mtimes(ca.DM(self.P), Fs)
+
+    def balance(self, X: ca.SX, omega: ca.SX, p: ca.SX, joint_forces: ca.SX | None = None) -> ca.SX:
+        """Harmonic-balance residual (n_coef * n_dof,) for coefficients X (n_coef x n_dof):
+        per harmonic h, (K - (h w)^2 M) a_h + h w C b_h + f_a,h and (K - (h w)^2 M) b_h - h w C a_h
+        + f_b,h (constant term: K c_0 + f_0 - f_ext), with the joint forces' coefficients
+        ``joint_forces`` (n_coef, n_joints; default :meth:`joint_force_coefficients`)."""
+        M, C, K, fext, A = self.model.matrices(p)
+        Fc = self.joint_force_coefficients(X, omega, p) if joint_forces is None else joint_forces
+        Fnl = ca.mtimes(Fc, A.T)                # (n_coef, n_dof) coefficients of f_nl
         rows = []
         j = 0
         if self.constant:
@@ -203,6 +231,19 @@ class HarmonicBalance:
             j += 2
         return ca.reshape(ca.vertcat(*rows).T, -1, 1)
 
+    def _describing_forces(self, Uco: ca.SX, omega: ca.SX, psym) -> ca.SX:
+        """First-harmonic joint force coefficients (2, n_joints) from the joints' describing
+        functions, for deflection coefficients Uco = [U_c; U_s] (2, n_joints):
+        F_c = k_eq U_c + k_diss U_s, F_s = k_eq U_s - k_diss U_c (:mod:`casquealer.describing`)."""
+        from .describing import describing_gains
+
+        cols = []
+        for j, att in enumerate(self.model.attachments):
+            uc, us = Uco[0, j], Uco[1, j]
+            k_eq, k_diss = describing_gains(att.joint, ca.sqrt(uc**2 + us**2), omega, psym)
+            cols.append(ca.vertcat(k_eq * uc + k_diss * us, k_eq * us - k_diss * uc))
+        return ca.horzcat(*cols)
+
     def residual_function(self, param: str) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Symbols ``(x, data, residual)`` of the continuation problem in ``param``.
 
@@ -210,7 +251,7 @@ class HarmonicBalance:
         ``param`` is ignored), reference coefficients (``phase="integral"`` only)];
         residual = [balance; phase condition] (n_x + 1 equations).
         """
-        key = ("hb_residual", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, param)
+        key = ("hb_residual", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, self.forces, param)
         cache = self.model._shared
         if key not in cache:
             idx = self.model.param_index(param)
@@ -221,12 +262,16 @@ class HarmonicBalance:
             p = ca.SX(d[:n_p])
             p[idx] = x[L.n_x + 1]
             X = ca.reshape(x[: L.n_x], L.n_dof, L.n_coef).T
-            if self.phase == "integral":
-                phase = ca.dot(x[: L.n_x], ca.DM(self._shift_matrix()) @ d[n_p:])
-            else:
-                phase = x[self.coef_index("b", self.harmonics[0], self.phase_dof)]
-            cache[key] = (x, d, ca.vertcat(self.balance(X, x[L.n_x], p), phase))
+            cache[key] = (x, d, ca.vertcat(self.balance(X, x[L.n_x], p), self.phase_condition(x, d[n_p:])))
         return cache[key]
+
+    def phase_condition(self, x: ca.SX, x_ref: ca.SX) -> ca.SX:
+        """The phase condition on the coefficients x[:n_x]: orthogonal to the time shift of the
+        reference ``x_ref`` (phase="integral"), or the sine coefficient of the phase DOF = 0."""
+        n_x = self.layout.n_x
+        if self.phase == "integral":
+            return ca.dot(x[:n_x], ca.DM(self._shift_matrix()) @ x_ref)
+        return x[self.coef_index("b", self.harmonics[0], self.phase_dof)]
 
     def _shift_matrix(self) -> np.ndarray:
         """G with (G c) the coefficients of d/dtheta of the signal of c: (a_h, b_h) -> (h b_h, -h a_h)."""
@@ -258,7 +303,7 @@ class HarmonicBalance:
         built once per model structure, HB settings and parameter (cached on the model)."""
         from .continuation import CasadiResidual
 
-        key = ("hb_problem", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, param)
+        key = ("hb_problem", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, self.forces, param)
         cache = self.model._shared
         if key not in cache:
             x, d, r = self.residual_function(param)
@@ -267,7 +312,7 @@ class HarmonicBalance:
 
     def balance_function(self) -> ca.Function:
         """CasADi function (coefficients, omega, p) -> balance residual (no phase condition)."""
-        key = ("hb_balance", self.harmonics, self.constant, self.n_time)
+        key = ("hb_balance", self.harmonics, self.constant, self.n_time, self.forces)
         cache = self.model._shared
         if key not in cache:
             L = self.layout
@@ -337,7 +382,14 @@ class HarmonicBalance:
 
     def describe(self) -> dict:
         return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
-                "phase_dof": self.model.dof_names[self.phase_dof], "phase": self.phase}
+                "phase_dof": self.model.dof_names[self.phase_dof], "phase": self.phase, "forces": self.forces}
+
+    @classmethod
+    def from_options(cls, model: MechanicalModel, opts: dict) -> "HarmonicBalance":
+        """The discretisation :meth:`describe` described (e.g. ``branch.meta["options"]``); files saved
+        before an option existed get its value of then (phase: the DOF condition, forces: AFT)."""
+        return cls(model, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"],
+                   opts.get("phase", "dof"), opts.get("forces", "aft"))
 
 
 class _ParamView:

@@ -59,7 +59,7 @@ Consequences for the multipliers of y = [q, q', w] (n = 2 n_dof + n_joints state
   those of the mechanical motion;
 * a joint that sticks during the whole period keeps w constant and its slider position is a
   neutral direction: the orbit belongs to a family parametrised by w and has a second
-  multiplier 1 (:attr:`FloquetResult.neutral`, excluded from the verdict).  Likewise the stuck
+  multiplier 1 (:attr:`casquealer.floquet.FloquetResult.neutral`, excluded from the verdict).  Likewise the stuck
   system has a continuum of equilibria parametrised by w (a zero eigenvalue of A_stick);
 * the trivial multiplier 1 (time shift) remains, and its distance from 1 measures accuracy.
 
@@ -77,6 +77,7 @@ import numpy as np
 import scipy.linalg
 
 from .errors import ConvergenceError, ParameterError
+from .floquet import FloquetResult
 from .joints import ElastoSlipJoint
 
 __all__ = [
@@ -90,7 +91,7 @@ __all__ = [
     "simulate_event_driven",
     "PeriodicSteadyState",
     "simulate_to_periodic",
-    "FloquetResult",
+    "FloquetResult",  # re-exported from casquealer.floquet (one class for smooth and non-smooth orbits)
     "EventOrbit",
     "monodromy",
     "saltation_matrix",
@@ -197,8 +198,9 @@ def describing_function(amplitude, kt: float, FR: float, law: str = "hysteretic"
     DescribingFunction
     """
     kt, FR = _check_joint_params(kt, FR)
-    if law not in ElastoSlipJoint.laws:
-        raise ParameterError(f"unknown elasto-slip law {law!r}; choose one of {', '.join(ElastoSlipJoint.laws)}")
+    if law not in ("hysteretic", "memoryless"):
+        raise ParameterError(f"unknown elasto-slip law {law!r} for the closed-form describing function; choose "
+                             f"'hysteretic' or 'memoryless'")
     A = np.asarray(amplitude, dtype=float)
     if np.any(~np.isfinite(A)) or np.any(A < 0):
         raise ParameterError("amplitude must be finite and non-negative")
@@ -1277,68 +1279,12 @@ def simulate_to_periodic(model, y0, *, t_max: float = 5000.0, section=("x_dot", 
 # ======================================================================================
 
 
-@dataclass
-class FloquetResult:
-    """Floquet multipliers of a (non-smooth) periodic orbit.
-
-    Attributes
-    ----------
-    multipliers : ndarray (complex)
-        Eigenvalues of the monodromy matrix, sorted by decreasing modulus.
-    trivial : complex
-        The multiplier closest to 1 (time-shift direction).
-    trivial_error : float
-        |trivial - 1|: an accuracy diagnostic.
-    nontrivial : ndarray
-        The other multipliers (same order).
-    max_nontrivial : float
-        Largest modulus among them.
-    stable : bool
-        True when every non-trivial multiplier lies inside the unit circle (|mu| < 1 - margin).
-    n_zero : int
-        Multipliers with |mu| < 1e-10 (the slider resets of the joints that slip).
-    monodromy : ndarray
-        The monodromy matrix dy(T)/dy(0) (states [q, q', w]).
-    saltation : list of ndarray
-        The saltation matrices of the switching events, in time order.
-    neutral : ndarray
-        Multipliers (~1) of the slider directions of joints that stick during the whole period:
-        the orbit is then a member of a family parametrised by those sliders' positions; they
-        are excluded from ``nontrivial`` and from the stability verdict.
-    """
-
-    multipliers: np.ndarray
-    trivial: complex
-    trivial_error: float
-    nontrivial: np.ndarray
-    max_nontrivial: float
-    stable: bool
-    n_zero: int
-    monodromy: np.ndarray
-    saltation: list = field(default_factory=list, repr=False)
-    neutral: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=complex))
-
-    def __str__(self) -> str:
-        mus = ", ".join(f"{m.real:+.6f}{m.imag:+.6f}j |{abs(m):.6f}|" for m in self.multipliers)
-        return (f"Floquet multipliers [{mus}]; trivial error {self.trivial_error:.2e}; "
-                f"max |mu| nontrivial {self.max_nontrivial:.6f} -> {'stable' if self.stable else 'unstable'}")
-
-
 def _floquet(Phi: np.ndarray, saltations=(), margin: float = 1e-9, n_neutral: int = 0) -> FloquetResult:
-    mu = np.linalg.eigvals(Phi)
-    mu = mu[np.argsort(-np.abs(mu), kind="stable")]
-    it = int(np.argmin(np.abs(mu - 1.0)))
-    triv = complex(mu[it])
-    rest = np.delete(mu, it)
-    neutral = np.zeros(0, dtype=complex)
-    if n_neutral:
-        # sliders of joints that never slip: neutral directions (multiplier 1), not a verdict
-        idx = np.argsort(np.abs(rest - 1.0))[:n_neutral]
-        neutral = rest[idx]
-        rest = np.delete(rest, idx)
-    mx = float(np.max(np.abs(rest))) if rest.size else 0.0
-    return FloquetResult(mu, triv, abs(triv - 1.0), rest, mx, mx < 1.0 - margin, int(np.sum(np.abs(mu) < 1e-10)),
-                         Phi, list(saltations), neutral)
+    """:class:`~casquealer.floquet.FloquetResult` of a saltation monodromy: ``n_neutral`` slider
+    directions of joints that stick all period are set aside as neutral; ``stable`` needs every
+    other nontrivial |mu| < 1 - max(margin, 10 |mu_trivial - 1| + 1e-9)."""
+    return FloquetResult.from_monodromy(Phi, "event-driven saltation monodromy", n_neutral=n_neutral,
+                                        saltation=saltations, margin=margin)
 
 
 def _n_stuck_joints(ph: JenkinsPhases, traj: EventTrajectory) -> int:
@@ -1393,7 +1339,8 @@ def saltation_multipliers(model, y0, T: float, *, h_max: float | None = None, ma
     T : float
         Period.
     margin : float
-        ``stable`` requires max |mu_nontrivial| < 1 - margin.
+        ``stable`` requires max |mu_nontrivial| < 1 - max(margin, 10 |mu_trivial - 1| + 1e-9)
+        (:meth:`casquealer.floquet.FloquetResult.from_monodromy`).
 
     Returns
     -------
@@ -1551,7 +1498,7 @@ def event_driven_orbit(model, guess_y0, guess_T: float, *, tol: float = 1e-11, m
     n_samples : int
         Uniform samples of the returned period.
     margin : float
-        Stability margin for :class:`FloquetResult`.
+        Smallest stability margin of the :class:`~casquealer.floquet.FloquetResult`.
 
     Returns
     -------

@@ -23,7 +23,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .branch import Branch, BranchPoint
-from .continuation import ContinuationOptions, continue_curve
+from .continuation import ContinuationOptions, continue_curve, join_runs
 from .errors import CasquealerError, ParameterError
 from .hb import HarmonicBalance
 from .linear import HopfPoint
@@ -147,24 +147,36 @@ def _run(problem, x0, n_x, param_index, opt, weights, data, update_data, monitor
     return runs
 
 
+def _prepare(who: str, cls: type, model, param: str, bounds, start):
+    """Checks shared by the branch front doors: the model's type, the parameter's name and the
+    bounds. Returns (bounds, build start time, whether the start is a Hopf point)."""
+    if not isinstance(model, cls):
+        raise CasquealerError(f"{who} needs a {cls.__name__} (model)")
+    model.param_index(param)
+    return _check_bounds(param, bounds), time.perf_counter(), isinstance(start, HopfPoint)
+
+
 def _merge(runs):
     """Points, stats, data and special points of one or two runs (the second reversed in front)."""
-    if len(runs) == 2:
-        a, b = runs[1], runs[0]
-        X = np.vstack([a.x[::-1], b.x[1:]])
-        stats = a.stats[::-1] + b.stats[1:]
-        datas = a.data[::-1] + b.data[1:]
-        off = len(a.x) - 1
-        special = [BranchPoint(s.kind, s.value, max(off - s.index - 1, 0) if s.kind == "fold" else off - s.index, s.x,
-                               s.info) for s in a.special]
-        special += [BranchPoint(s.kind, s.value, s.index + off, s.x, s.info) for s in b.special]
-        stop = f"{a.stop_reason} / {b.stop_reason}"
-    else:
-        r = runs[0]
-        X, stats, datas = r.x, r.stats, r.data
-        special = [BranchPoint(s.kind, s.value, s.index, s.x, s.info) for s in r.special]
-        stop = r.stop_reason
-    return X, list(stats), list(datas), special, stop, any(r.closed for r in runs)
+    j = join_runs(runs)
+    special = [BranchPoint(s.kind, s.value, remap(s.index, s.kind == "fold"), s.x, s.info)
+               for run, remap in j.parts for s in run.special]
+    return j.x, j.stats, j.data, special, j.stop_reason, j.closed
+
+
+def _returned_ends(runs) -> tuple[bool, bool]:
+    """(first point, last point) of the merged branch of :func:`_merge`: whether the run that ends
+    there stopped on its way back to the equilibrium."""
+    back = "returned to the equilibrium" in runs[0].stop_reason
+    front = len(runs) == 2 and "returned to the equilibrium" in runs[1].stop_reason
+    return front, back
+
+
+def _on_equilibrium(branch: Branch, i: int) -> bool:
+    """Whether point i of a branch is the Hopf point where it met the equilibrium (no orbit)."""
+    ends = branch.meta.get("ends_on_equilibrium", [False, False])
+    ends = [False, bool(ends)] if isinstance(ends, bool) else ends  # files written before both ends were kept
+    return (i == 0 and ends[0]) or (i == len(branch) - 1 and ends[1])
 
 
 def _criticality(base: System, param: str, p_h: float, params: np.ndarray) -> str:
@@ -197,16 +209,21 @@ def _end_hopf_point(base, param, p_prev, p_end, omega_est):
 
 
 def _assemble(method: str, param: str, base: System, X, stats, datas, special, stop, closed, measure,
-              omega_of, meta_extra: dict, from_hopf: bool, start, returned: bool, at_equilibrium) -> Branch:
+              omega_of, meta_extra: dict, from_hopf: bool, start, returned: tuple[bool, bool], at_equilibrium) -> Branch:
     """Branch from the merged continuation output; ``measure(x) -> (first, peak, strain)``;
     ``at_equilibrium(x, value, omega)`` writes the unknowns of the equilibrium at a Hopf point."""
     X = np.array(X, float)
-    if returned:  # the last point is (next to, or just past) the equilibrium: the Hopf point it meets
-        value, om = _end_hopf_point(base, param, X[-2, -1], X[-1, -1], omega_of(X[-1]))
-        X[-1] = at_equilibrium(X[-1], value, om)
-        special.append(BranchPoint("hopf", float(value), len(X) - 1, X[-1],
-                                   {"omega": float(om), "note": "branch ends on the equilibrium"}))
-        stats[-1] = dict(stats[-1], note="replaced by the Hopf point on the equilibrium")
+    # an end point that is (next to, or just past) the equilibrium becomes the Hopf point it meets;
+    # ``returned`` = (first point, last point), see :func:`_returned_ends`
+    for end, inner in ((0, 1), (-1, -2)):
+        if not returned[end]:
+            continue
+        value, om = _end_hopf_point(base, param, X[inner, -1], X[end, -1], omega_of(X[end]))
+        X[end] = at_equilibrium(X[end], value, om)
+        bp = BranchPoint("hopf", float(value), len(X) - 1 if end else 0, X[end],
+                         {"omega": float(om), "note": "branch ends on the equilibrium"})
+        special.append(bp) if end else special.insert(0, bp)
+        stats[end] = dict(stats[end], note="replaced by the Hopf point on the equilibrium")
     params = X[:, -1].copy()
     omega = np.array([omega_of(x) for x in X])
     if from_hopf:
@@ -238,7 +255,7 @@ def _assemble(method: str, param: str, base: System, X, stats, datas, special, s
             s.info["amplitudes"] = {k: {d: 0.0 for d in dofs} for k in ("first", "peak")}
     meta = {"method": method, "model": base.describe(), "model_class": type(base).__name__,
             "joints": [j.describe() for j in getattr(base, "joints", [])], "params": base.params,
-            "stop_reason": stop, "closed": closed, "ends_on_equilibrium": bool(returned)}
+            "stop_reason": stop, "closed": closed, "ends_on_equilibrium": [bool(r) for r in returned]}
     meta.update(meta_extra)
     clean = [{k: v for k, v in s.items() if k not in ("residual_history", "_jacobian")} for s in stats]
     br = Branch(param, params, omega, X, amps, strain, clean, special, meta)
@@ -268,16 +285,20 @@ def _attach_stability(branch: Branch, results: list, extra: dict) -> Branch:
     branch.meta.update(extra)
     branch.meta.update({"max_nontrivial_abs": maxabs.tolist(), "marginal_points": marginal})
     changes = []
-    fold_idx = [f.index for f in branch.folds]
     valid = [i for i, r in enumerate(results) if r is not None and not r.marginal]
     for i, j in zip(valid[:-1], valid[1:]):
         if stable[i] == stable[j]:
             continue
         c = classify_multiplier_crossing(mult[i], mult[j])
         kind = "unclassified" if c is None else c.kind
-        name = {"+1": "fold" if any(i - 1 <= k <= j for k in fold_idx) else "branch_point",
+        folds_in = [f for f in branch.folds if i - 1 <= f.index <= j]
+        name = {"+1": "fold" if folds_in else "branch_point",
                 "-1": "period_doubling", "complex": "neimark_sacker"}.get(kind, "unclassified")
-        changes.append({"between": [int(i), int(j)], "param": float(0.5 * (branch.param[i] + branch.param[j])),
+        # across a fold the parameter turns: the change sits at the fold, not at the midpoint of the
+        # bracket's parameter values (which can lie far inside when points near the fold have no verdict)
+        where = folds_in[0].value if (name == "fold" and folds_in) else 0.5 * (branch.param[i] + branch.param[j])
+        changes.append({"between": [int(i), int(j)], "param": float(where),
+                        "bracket": [float(branch.param[i]), float(branch.param[j])],
                         "crossing": kind, "kind": name, "from": "stable" if stable[i] else "unstable",
                         "at": [float(c.at.real), float(c.at.imag)] if c is not None else None})
     branch.meta["stability_changes"] = changes
@@ -312,16 +333,21 @@ def branch_orbit(branch: Branch, model: System, i: int):
     from .orbit import PeriodicOrbit
 
     x = branch.x[i]
+    if "smoothing" in branch.meta:  # a collocation branch of the smoothed model
+        from .smoothing import smoothed
+
+        model = smoothed(model, branch.meta["smoothing"]["eps"])
     m = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name},
                           **{branch.param_name: float(branch.param[i])})
     opts = branch.meta["options"]
     if branch.meta["method"] == "collocation":
         from .collocation import Collocation
 
-        col = Collocation(m, opts["ntst"], opts["ncol"], opts.get("scheme", "gauss"), param=branch.param_name)
+        mesh = opts["meshes"][opts["mesh_index"][i]] if "mesh_index" in opts else opts.get("mesh")
+        col = Collocation(m, opts["ntst"], opts["ncol"], opts.get("scheme", "gauss"), param=branch.param_name,
+                          mesh=mesh)
         return col.orbit(x)
-    hb = HarmonicBalance(m, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"],
-                         opts.get("phase", "integral"))
+    hb = HarmonicBalance.from_options(m, opts)
     omega = float(x[-2])
 
     def state(tau):
@@ -348,7 +374,7 @@ def branch_orbit(branch: Branch, model: System, i: int):
 def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Sequence[int] = (1,),
                 bounds: tuple[float, float] | None = None, *, n_time: int | None = None,
                 constant: bool | None = None, phase_dof: str | None = None, phase: str = "integral",
-                direction: int | str = +1,
+                forces: str = "aft", direction: int | str = +1,
                 ds: float = 0.02, ds_max: float = 2.0, max_steps: int = 2000, amplitude_bound: float | None = None,
                 start_amplitude: float = 1e-3, method: str = "arclength", solver: str = "newton",
                 tol: float = 1e-10, progress: bool | None = None, stability: bool = True) -> Branch:
@@ -374,6 +400,9 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
         Phase condition (see :class:`~casquealer.hb.HarmonicBalance`): ``"integral"`` (default,
         orthogonal to the previous point's time shift) or ``"dof"`` (sine coefficient of the
         lowest harmonic of ``phase_dof`` = 0; default DOF: the largest one in the start).
+    forces : {"aft", "describing"}
+        Joint forces by AFT on ``n_time`` samples (default) or, for HB {1}, by the joints'
+        closed-form describing functions (exact HB {1}, smooth for the elasto-slip joint).
     direction : +1, -1 or "both"
         For starts that are not Hopf points: direction of the parameter; "both" continues each
         way and joins the two halves (a closed branch is recognised either way).
@@ -393,25 +422,20 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
     Branch
         With amplitudes, u_HB, folds (``branch.folds``), the stop reason and timings.
     """
-    if not isinstance(model, MechanicalModel):
-        raise CasquealerError("continue_hb needs a MechanicalModel")
-    model.param_index(param)
-    bounds = _check_bounds(param, bounds)
-    t_build = time.perf_counter()
-    from_hopf = isinstance(start, HopfPoint)
+    bounds, t_build, from_hopf = _prepare("continue_hb", MechanicalModel, model, param, bounds, start)
     base = _base_model(model, start)
     if from_hopf:
         phi = start.eigenvector[: model.n_dof]
         k = phase_dof if phase_dof is not None else int(np.argmax(np.abs(phi)))
-        hb = HarmonicBalance(base, harmonics, constant, n_time, k, phase)
+        hb = HarmonicBalance(base, harmonics, constant, n_time, k, phase, forces)
         c0 = hb.from_mode(phi, start.omega, start_amplitude)
         omega0 = start.omega
     else:
-        hb0 = HarmonicBalance(base, harmonics, constant, n_time, 0)
+        hb0 = HarmonicBalance(base, harmonics, constant, n_time, 0, forces=forces)
         Y, omega0 = _orbit_samples(start, max(256, 4 * hb0.n_time))
         q = Y[:, : model.n_dof]
         k = phase_dof if phase_dof is not None else int(np.argmax(np.abs(np.fft.rfft(q, axis=0)[1])))
-        hb = HarmonicBalance(base, harmonics, constant, n_time, k, phase)
+        hb = HarmonicBalance(base, harmonics, constant, n_time, k, phase, forces)
         c0 = hb.from_samples(q)
     problem = hb.continuation_problem(param)
     build_time = time.perf_counter() - t_build
@@ -449,7 +473,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
                 lambda x: _weighted_invariant(hb, x, weights))
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
-    returned = "returned to the equilibrium" in stop
+    returned = _returned_ends(runs)
     a_joint = base.numeric_matrices()["a"][:, 0] if base.attachments else None
 
     def measure(x):
@@ -485,13 +509,12 @@ def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBala
     t0 = time.perf_counter()
     opts = branch.meta["options"]
     if hb is None:
-        hb = HarmonicBalance(model, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"],
-                             opts.get("phase", "integral"))
+        hb = HarmonicBalance.from_options(model, opts)
     if model.n_internal:
         return _hb_branch_stability_nonsmooth(branch, model, hb, t0)
     results, hill, disagree = [], [], []
     for i, x in enumerate(branch.x):
-        if i == len(branch) - 1 and branch.meta.get("ends_on_equilibrium"):
+        if _on_equilibrium(branch, i):
             results.append(None)  # the Hopf end point: the equilibrium, no orbit
             hill.append(np.full(model.n_states, np.nan + 0j))
             continue
@@ -540,7 +563,7 @@ def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: H
 
     results, ed = [], []
     for i, x in enumerate(branch.x):
-        if i == len(branch) - 1 and branch.meta.get("ends_on_equilibrium"):
+        if _on_equilibrium(branch, i):
             results.append(None)
             ed.append(None)
             continue
@@ -562,12 +585,26 @@ def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: H
 
 
 # -- collocation ------------------------------------------------------------------------------------
-def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, ncol: int = 4,
+def _hopf_with_internal_states(hp: HopfPoint, model: System) -> HopfPoint:
+    """The Hopf point with its eigenvector padded by zeros for the joints' internal states: the
+    linearisation about the stuck equilibrium freezes the sliders (w' = 0 there, w = 0), so the
+    critical mode has no slider component; ``model`` becomes the Hopf point's model."""
+    import dataclasses
+
+    v = np.asarray(hp.eigenvector, complex)
+    if len(v) < model.n_states:
+        v = np.r_[v, np.zeros(model.n_states - len(v), complex)]
+    return dataclasses.replace(hp, eigenvector=v, model=model.with_params(**{hp.param: hp.value}))
+
+
+def continue_collocation(model: System, param: str, start: Any, ntst: int | None = None, ncol: int = 4,
                          bounds: tuple[float, float] | None = None, *, scheme: str = "gauss",
                          direction: int | str = +1, ds: float = 0.02, ds_max: float = 2.0, max_steps: int = 2000,
                          amplitude_bound: float | None = None, start_amplitude: float = 1e-2,
                          method: str = "arclength", solver: str = "newton", tol: float = 1e-10,
-                         progress: bool | None = None, stability: bool = True) -> Branch:
+                         progress: bool | None = None, stability: bool = True, smoothing: float | None = None,
+                         eps_start: float | None = None, mesh: Sequence[float] | None = None,
+                         adapt: int | None = None, remesh: bool | None = None) -> Branch:
     """Continue a branch of periodic orbits in ``param`` by orthogonal collocation.
 
     The orbit y(tau), tau in [0, 1], of y' = T f(y, p) is a piecewise polynomial of degree
@@ -578,20 +615,83 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
     ``start_amplitude`` from the eigenvector), a PeriodicOrbit (from HB, simulation, ...) or
     a (t, Y) tuple of one period of the full state. Floquet multipliers come from the
     monodromy matrix of the collocation equations by condensation, at no extra solve.
+
+    Models with non-smooth joints (the hysteretic elasto-slip element) are smoothed
+    automatically (:func:`casquealer.smoothing.smoothed`: the Bouc--Wen-type law
+    w' = u' H(u' f) |f|^(2 + 1/eps), f = kt (u - w) / FR, whose eps -> 0 limit is the Jenkins
+    element). A start orbit of the non-smooth model is carried to the target eps by the eps
+    homotopy :func:`casquealer.smoothing.epsilon_homotopy` (corrected collocation solutions at
+    eps = eps_start, eps_start/5, ... down to the target, the mesh re-adapted at each), and
+    the branch is continued in ``param`` at the target eps on the final adapted mesh. A Hopf
+    start needs no homotopy (near the Hopf point the joint sticks and the smoothed model is
+    the linear one). ``branch.meta["smoothing"]`` records the eps schedule and the final eps;
+    the branch's model is the smoothed one (``branch.meta["params"]["eps"]``).
+
+    Parameters
+    ----------
+    ntst : int, optional
+        Mesh intervals; default 40, or 160 for a model with non-smooth joints (the rounded
+        stick-to-slip corners need a fine adapted mesh at small eps).
+    smoothing : float, optional
+        Target eps of the smoothing (only for models with non-smooth or smoothed joints);
+        default :data:`casquealer.joints.DEFAULT_EPS` = 1e-2. The smoothing error is O(eps^2):
+        against the event-driven Jenkins orbits at kt = 60 (convergence table of
+        :mod:`casquealer.smoothing`), eps = 1e-2 gives folds within 5e-5, periods within 2e-6 and
+        amplitudes within 4e-4 relative (the small unstable orbit; 2e-7 for the large stable
+        one); eps = 1e-3 gives 3e-6, 2e-8 and 4e-6 but needs ~5 x more continuation steps (the
+        sharper corners cost Newton iterations, which keeps the steps short).
+    eps_start : float, optional
+        First eps of the homotopy (default :data:`casquealer.smoothing.EPS_START` = 0.05).
+    mesh : array (ntst + 1,), optional
+        Collocation mesh (default uniform; for smoothed models, the mesh adapted by the homotopy).
+    adapt : int, optional
+        Mesh-adaptation passes on the start orbit (:func:`~casquealer.collocation.adapt_mesh`;
+        per eps in the homotopy). Default 0, and 1 for non-smooth models.
+    remesh : bool, optional
+        Re-adapt the mesh along the branch (orbit starts only; default: True for models with
+        non-smooth joints, whose stick-to-slip corners move along the orbit and sharpen with the
+        amplitude, False otherwise). The branch is continued in segments; a segment ends when the
+        mesh :func:`~casquealer.collocation.adapt_mesh` would make for the current orbit puts 3 or
+        more points into one interval of the current one, and the next starts from the last orbit
+        on that new mesh. ``meta["options"]["meshes"]`` and ``["mesh_index"]`` give every point's
+        mesh (``branch.x`` holds node values on it); ``meta["remeshes"]`` counts the re-meshings.
+
+    Raises
+    ------
+    ParameterError
+        Bad parameter names or bounds, ``smoothing`` for a model without non-smooth joints,
+        eps <= 0.
+    ConvergenceError
+        The start or the eps homotopy does not converge.
     """
-    from .collocation import Collocation, periodic_orbit
+    from .collocation import Collocation, adapt_mesh, periodic_orbit
     from .floquet import FloquetResult
     from .simulate import orbit_from_samples
+    from .remeshing import collocation_invariant, leading_state, point_discretisations, run_remeshed
+    from .smoothing import DEFAULT_EPS, EPS_START, epsilon_homotopy, is_nonsmooth, is_smoothed, smoothed
 
-    if not isinstance(model, System):
-        raise CasquealerError("continue_collocation needs a System (model)")
-    model.param_index(param)
-    bounds = _check_bounds(param, bounds)
-    t_build = time.perf_counter()
-    from_hopf = isinstance(start, HopfPoint)
+    bounds, t_build, from_hopf = _prepare("continue_collocation", System, model, param, bounds, start)
+    nonsmooth = is_nonsmooth(model) or is_smoothed(model)
+    if not nonsmooth and (smoothing is not None or eps_start is not None):
+        raise ParameterError(f"smoothing/eps_start apply to models with non-smooth joints; {model.describe()} has none")
+    if nonsmooth and param == "eps":
+        raise ParameterError("continuation in the smoothing parameter eps itself: use "
+                             "casquealer.smoothing.epsilon_homotopy")
+    ntst = int(ntst) if ntst is not None else (160 if nonsmooth else 40)
+    adapt = int(adapt) if adapt is not None else (1 if nonsmooth else 0)
     base = _base_model(model, start)
+    smoothing_meta = None
+    if nonsmooth:
+        from .joints import check_eps
+
+        eps_t = check_eps(DEFAULT_EPS if smoothing is None else smoothing)
+        if from_hopf:
+            base = smoothed(base, eps_t)
+            start = _hopf_with_internal_states(start, base)
+            smoothing_meta = {"eps": eps_t, "schedule": [], "note": "started at a Hopf point: no homotopy needed"}
     if from_hopf:
-        orbit0 = periodic_orbit(base, start, ntst=ntst, ncol=ncol, scheme=scheme, amplitude=start_amplitude, tol=tol)
+        orbit0 = periodic_orbit(base, start, ntst=ntst, ncol=ncol, scheme=scheme, mesh=mesh,
+                                amplitude=start_amplitude, tol=tol)
         base = base.with_params(**{param: orbit0.system.param(param)}) if start.param == param else base
     elif isinstance(start, tuple):
         orbit0 = orbit_from_samples(base, start[0], start[1])
@@ -600,9 +700,20 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
     else:
         raise CasquealerError(f"cannot start a branch from {type(start).__name__}: give a HopfPoint, a "
                               f"PeriodicOrbit or a (t, Y) tuple of one period")
+    if nonsmooth and not from_hopf:
+        hom = epsilon_homotopy(base, orbit0, eps_t, eps_start=EPS_START if eps_start is None else eps_start,
+                               ntst=ntst, ncol=ncol, scheme=scheme, mesh=mesh, adapt=adapt)
+        orbit0, base, mesh = hom.orbit, hom.model, hom.mesh
+        smoothing_meta = hom.meta()
+    elif adapt:
+        for _ in range(adapt):
+            if orbit0.method != "collocation":
+                orbit0 = periodic_orbit(base, orbit0, ntst=ntst, ncol=ncol, scheme=scheme, mesh=mesh, tol=tol)
+            mesh = adapt_mesh(orbit0)
+            orbit0 = periodic_orbit(base, orbit0, ntst=ntst, ncol=ncol, scheme=scheme, mesh=mesh, tol=tol)
     if orbit0.n_states != base.n_states:
         raise ParameterError(f"the start orbit has {orbit0.n_states} states, the model {base.n_states}")
-    col = Collocation(base, ntst, ncol, scheme, param=param)
+    col = Collocation(base, ntst, ncol, scheme, param=param, mesh=mesh)
     problem = col.problem()
     build_time = time.perf_counter() - t_build
     x0 = col.pack(orbit0)
@@ -641,28 +752,53 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
             yeq_x = eq_cache[pval] = base.with_params(**{param: pval}).equilibrium()
         return (x[:nY].reshape(-1, nst) - yeq_x).ravel()
 
+    invariant = None if from_hopf else collocation_invariant(col, weights[-1], leading_state(col, x0))
+    remesh = (nonsmooth and not from_hopf) if remesh is None else bool(remesh)
+    if remesh and from_hopf:
+        raise ParameterError("remesh=True needs an orbit start (a Hopf start keeps its mesh)")
     monitor_factory = _returned_monitor(deviation if from_hopf else (lambda x: np.ones(1)), weights[:nY] if from_hopf
                                         else np.ones(1), amplitude_bound, lambda x: np.max(np.abs(x[:nY])))
     opt = ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-7, max_steps=max_steps, bounds=bounds, newton_tol=tol,
                               method=method, solver=solver, progress=progress,
                               label=f"collocation N={ntst} m={ncol} in {param}", close_tol=1e-4)
     t0 = time.perf_counter()
-    runs = _run(problem, x0, n_x, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
-                monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction,
-                _mirror_guard(base, param, deviation, weights[:nY]) if from_hopf else None)
+    if remesh:
+        runs = run_remeshed(problem, col, x0, col.data_value(orbit0), opt, weights[-1], direction, start_check,
+                             monitor_factory)
+    else:
+        runs = _run(problem, x0, n_x, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
+                    monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction,
+                    _mirror_guard(base, param, deviation, weights[:nY]) if from_hopf else None, invariant)
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
-    returned = "returned to the equilibrium" in stop
+    returned = _returned_ends(runs)
     ndof = getattr(base, "n_dof", base.n_states)
     a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
+    col_of = point_discretisations(runs, X, special, col)
 
     def measure(x):
-        Y = col.samples(x, N_MEASURE)
+        Y = col_of(x).samples(x, N_MEASURE)
         return signal_measures(Y[:, :ndof], a_joint)
 
-    meta = {"options": {"ntst": ntst, "ncol": ncol, "scheme": scheme}, "build_time": build_time,
+    meta = {"options": {"ntst": ntst, "ncol": ncol, "scheme": scheme, "mesh": col.mesh.tolist(), "adapt": adapt,
+                        "remesh": remesh},
+            "build_time": build_time,
             "continuation_time": elapsed,
             "x_layout": f"collocation node values (N={ntst} intervals x {ncol + 1} nodes x {nst} states), T, {param}"}
+    if smoothing_meta is not None:
+        meta["smoothing"] = smoothing_meta
+    if remesh:  # the mesh of every point (x holds node values on that point's mesh)
+        meshes, index = [], []
+        for xi in X:
+            m_i = col_of(xi).mesh
+            k = next((j for j, mj in enumerate(meshes) if mj is m_i), None)
+            if k is None:
+                meshes.append(m_i)
+                k = len(meshes) - 1
+            index.append(k)
+        meta["options"]["meshes"] = [mj.tolist() for mj in meshes]
+        meta["options"]["mesh_index"] = index
+        meta["remeshes"] = len(meshes) - 1
     def col_equilibrium(x, value, om):
         x = x.copy()
         x[:nY] = np.tile(base.with_params(**{param: value}).equilibrium(), nY // nst)
@@ -675,11 +811,12 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int = 40, 
         t1 = time.perf_counter()
         results = []
         for i, (x, d) in enumerate(zip(br.x, datas)):
-            if returned and i == len(br) - 1:
+            if _on_equilibrium(br, i):
                 results.append(None)
                 continue
             results.append(FloquetResult.from_monodromy(problem.monodromy_at(x, d), "condensation"))
-        _attach_stability(br, results, {"stability_method": "Floquet multipliers: monodromy of the collocation "
-                                                            "equations by condensation",
-                                        "floquet_time": time.perf_counter() - t1})
+        how = "Floquet multipliers: monodromy of the collocation equations by condensation"
+        if smoothing_meta is not None:
+            how += f" (smoothed joint, eps = {smoothing_meta['eps']:g})"
+        _attach_stability(br, results, {"stability_method": how, "floquet_time": time.perf_counter() - t1})
     return br

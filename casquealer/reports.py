@@ -309,12 +309,7 @@ class BranchCorrector:
         if self.method == "hb":
             from .hb import HarmonicBalance
 
-            args = (self.base, opts["harmonics"], opts["constant"], opts["n_time"], opts["phase_dof"])
-            try:  # the phase condition the branch was computed with (branches saved before the
-                # integral phase condition was introduced used the DOF condition)
-                self.hb = HarmonicBalance(*args, opts.get("phase", "dof"))
-            except TypeError:
-                self.hb = HarmonicBalance(*args)
+            self.hb = HarmonicBalance.from_options(self.base, opts)
             self.problem = self.hb.continuation_problem(self.param)
         elif self.method == "collocation":
             from .collocation import Collocation

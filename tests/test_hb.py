@@ -329,3 +329,18 @@ def test_start_that_does_not_converge_says_so(poly):
     q = np.column_stack([50 * np.cos(2 * np.pi * t), 0 * t, 0 * t])
     with pytest.raises(ConvergenceError, match="collapsed to the equilibrium|did not converge"):
         cq.continue_hb(m, "kx", start=(t, q), harmonics=[1], bounds=(40.0, 50.0))
+
+
+def test_branch_from_an_orbit_returning_at_both_ends(poly, kx_branch):
+    # continued both ways from a mid-branch orbit, the kx branch meets the equilibrium at both Hopf
+    # points: both end points become those Hopf points (first point too, not only the last)
+    seg = branch_segment(kx_branch, after_fold=0, before_fold=1)
+    i = int(seg[np.argmin(np.abs(kx_branch.param[seg] - 20.0))])
+    orbit = kx_branch.orbit(i, poly)
+    br = cq.continue_hb(poly.with_params(kx=float(kx_branch.param[i])), "kx", orbit, harmonics=[1], bounds=(3.0, 40.0),
+                        direction="both", stability=False)
+    hopf = sorted(s.value for s in br.special if s.kind == "hopf")
+    assert hopf == pytest.approx([7.608789607, 32.33398024], abs=1e-6)
+    assert br.meta["ends_on_equilibrium"] == [True, True]
+    assert br.amplitude("x")[0] == 0.0 and br.amplitude("x")[-1] == 0.0
+    assert sorted(br.param[[0, -1]]) == pytest.approx(hopf, abs=1e-9)

@@ -412,3 +412,13 @@ def test_stable_isola_orbit_by_simulation_at_kt60():
     assert ss.status == "periodic"
     orb = J.event_driven_orbit(m, ss.y0, ss.period)
     assert orb.stable and orb.T == pytest.approx(1.40507737, abs=1e-7)
+
+
+def test_event_driven_floquet_result_is_the_floquet_class(orbit_kt10):
+    from casquealer.floquet import FloquetResult
+
+    fl = orbit_kt10.floquet
+    assert isinstance(fl, FloquetResult) and fl.method == "event-driven saltation monodromy"
+    assert fl.max_nontrivial == fl.max_nontrivial_abs and fl.stable and not fl.unstable and not fl.marginal
+    assert fl.n_zero == 1 and len(fl.saltation) == len(orbit_kt10.events) and fl.neutral.size == 0
+    assert fl.to_dict()["n_zero"] == 1 and "stable" in str(fl)
