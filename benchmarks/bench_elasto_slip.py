@@ -8,6 +8,11 @@
    HB {1} truncation error (~4e-4 against the event-driven orbit).
 2. Per-point times: HB {1} and HB {1,3,5} along the Fig. 8a kt branch (continuation only), and one
    event-driven period with saltation Floquet (shooting from the HB orbit).
+3. Smoothed collocation (``casquealer.smoothing``): the eps homotopy from the event-driven orbit
+   at kt = 60, kx = 11 to eps = 1e-2 (the default) and 1e-3 (ntst = 160, ncol = 4, mesh adapted
+   at each eps), and the per-point time of ``continue_collocation`` on the isola in kx at the
+   default eps: fixed mesh without and with the Floquet multipliers (condensation monodromy), and
+   with the mesh re-adapted along the branch (the default for non-smooth joints).
 
     python benchmarks/bench_elasto_slip.py
 """
@@ -74,6 +79,35 @@ def main():
         times.append(time.perf_counter() - t0)
     print(f"event-driven periodic orbit (shooting from a converged guess) with saltation Floquet: "
           f"{min(times) * 1e3:.1f} ms")
+    print()
+    smoothed_collocation(m, ed)
+
+
+def smoothed_collocation(m, ed, max_steps=300):
+    """eps homotopy and per-point times of the smoothed collocation branch (section 3)."""
+    from casquealer.smoothing import _event_orbit_as_periodic, epsilon_homotopy
+
+    start = _event_orbit_as_periodic(m, ed)
+    epsilon_homotopy(m, start, 1e-3)  # warm-up: builds the collocation functions
+    for eps in (1e-2, 1e-3):
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            h = epsilon_homotopy(m, start, eps)
+            times.append(time.perf_counter() - t0)
+        print(f"eps homotopy 0.05 -> {eps:g} from the event-driven orbit (ntst = 160, {len(h.schedule)} eps values, "
+              f"{sum(s['iterations'] for s in h.schedule)} Newton iterations): {min(times) * 1e3:.0f} ms")
+    for remesh, stability in ((False, False), (False, True), (True, True)):
+        br = cq.continue_collocation(m, "kx", start, bounds=(3.0, 50.0), ds_max=50.0, max_steps=max_steps,
+                                     stability=stability, remesh=remesh)
+        cont = br.meta["continuation_time"]
+        flo = br.meta.get("floquet_time", 0.0)
+        print(f"smoothed collocation branch in kx (eps = {br.meta['smoothing']['eps']:g}, ntst = "
+              f"{br.meta['options']['ntst']}, remesh = {remesh}): {len(br)} points to kx = {br.param[-1]:.3f}, "
+              f"continuation {cont / len(br) * 1e3:.2f} ms per point"
+              + (f", Floquet {flo / len(br) * 1e3:.2f} ms per point" if stability else "")
+              + (f", {br.meta['remeshes']} re-meshings" if remesh else "")
+              + (f"; median trivial multiplier error {np.nanmedian(br.trivial_error):.1e}" if stability else ""))
 
 
 if __name__ == "__main__":

@@ -5,13 +5,19 @@ periodic solutions exists between folds near kx = 7 and kx = 33, its stable part
 amplitudes (and a resonance in x near kx = ky = 20), its unstable part small. Found as the paper
 does: simulation from random initial conditions (event-driven, reproducible by seed), the periodic
 state decomposed into Fourier coefficients as the HB start, continued until the branch closes.
+
+Full mode adds the more accurate answer: the same isola by collocation of the smoothed joint
+(``continue_collocation`` smooths the Jenkins element, eps homotopy from the simulated orbit to
+eps = 1e-2, mesh re-adapted along the branch), whose folds are within 5e-5 of the event-driven
+ones (convergence table: ``python -m casquealer.smoothing``). HB {1} puts the folds 0.03 (lower) and
+0.015 (upper) outside them.
 """
 
 import numpy as np
 
 import matplotlib.pyplot as plt
 
-from casquealer import BrakeModel, continue_hb, hopf_points
+from casquealer import BrakeModel, continue_collocation, continue_hb, hopf_points
 from casquealer.discovery import find_periodic_orbits
 from casquealer.plotting import draw_branch, label, save_figure
 from casquealer.study import Comparison, Study, StudyResult
@@ -27,9 +33,14 @@ def run(out, quick=False):
         raise RuntimeError("no periodic state reached by simulation")
     br = continue_hb(model, "kx", orbits[0], harmonics=[1], bounds=BOUNDS, direction=1, ds_max=50.0,
                      max_steps=3000, stability=not quick)
+    # the accurate isola: smoothed-joint collocation (about 35 s; not in quick mode)
+    col = None if quick else continue_collocation(model, "kx", orbits[0], bounds=BOUNDS, ds_max=50.0, max_steps=3000)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
     for ax, dof in zip(axes, ("x", "y", "z")):
-        draw_branch(ax, br, dof, "peak")
+        draw_branch(ax, br, dof, "peak", label="HB {1}")
+        if col is not None:
+            draw_branch(ax, col, dof, "peak", label=f"collocation, smoothed joint (eps = {col.meta['smoothing']['eps']:g})")
+            ax.legend(fontsize=8)
         ax.set_yscale("log")
         ax.set_xlabel(label("kx"))
         ax.set_ylabel(f"${dof}_{{amp}}$ [mm] (half peak-to-peak)")
@@ -37,6 +48,8 @@ def run(out, quick=False):
     fig.suptitle("Fig. 10: isola (the equilibrium is linearly stable on the whole range)")
     files = [str(save_figure(fig, out / "fig10.png", pdf=True)), str(br.save(out / "fig10_isola.json")),
              str(br.save(out / "fig10_isola.csv"))]
+    if col is not None:
+        files += [str(col.save(out / "fig10_isola_collocation.json")), str(col.save(out / "fig10_isola_collocation.csv"))]
     folds = sorted(f.value for f in br.folds)
     comps = [Comparison("Hopf points for kx in [3, 50] at kt = 60 (count)", 0, len(hps), 0, "linear stability")]
     if len(folds) == 2:
@@ -49,8 +62,25 @@ def run(out, quick=False):
              f"largest x amplitude {br.amplitude('x', 'peak')[imax]:.1f} mm at kx = {br.param[imax]:.4f} (resonance "
              f"near kx = ky = 20)"]
     if br.stable is not None:
-        lines.append("stability changes (event-driven saltation multipliers): "
-                     + "; ".join(f"{c['kind']} near kx = {c['param']:.4f}" for c in br.meta["stability_changes"]))
+        lines.append("stability changes (event-driven saltation multipliers of the orbits shot from the HB points; "
+                     "a change across a fold is placed at the fold): "
+                     + "; ".join(f"{c['kind']} near kx = {c['param']:.4f} (between points at kx = "
+                                 f"{c['bracket'][0]:.4f} and {c['bracket'][1]:.4f})" for c in br.meta["stability_changes"]))
+    if col is not None:
+        cf = sorted(f.value for f in col.folds)
+        lines.append(f"collocation (smoothed joint, eps = {col.meta['smoothing']['eps']:g}): {col.summary()}")
+        lines.append(f"  closed: {col.closed}; mesh re-adapted {col.meta.get('remeshes', 0)} times; folds "
+                     + ", ".join(f"{v:.6f}" for v in cf)
+                     + (f"; HB {{1}} - collocation: {folds[0] - cf[0]:+.4f} (lower), {folds[1] - cf[1]:+.4f} (upper)"
+                        if len(cf) == 2 and len(folds) == 2 else ""))
+        lines.append("  stability changes (collocation monodromy): "
+                     + "; ".join(f"{c['kind']} at kx = {c['param']:.6f}" for c in col.meta["stability_changes"])
+                     + f"; {len(col.meta['marginal_points'])} of {len(col)} points marginal")
+        if len(cf) == 2:
+            comps += [Comparison("isola fold point kx (lower), collocation", 7.0, cf[0], 0.5,
+                                 "collocation, smoothed joint", "paper: 'kx = 7'"),
+                      Comparison("isola fold point kx (upper), collocation", 33.0, cf[1], 0.5,
+                                 "collocation, smoothed joint", "paper: 'kx = 33'")]
     return StudyResult("fig10", files, comps, "\n".join(lines))
 
 
