@@ -114,23 +114,26 @@ def locate_stability_changes(branch: Branch, model, tol: float = 1e-10, max_bise
     Folds already located by the continuation are recognised (the +1 crossing there is the
     fold itself).
     """
-    from .collocation import Collocation
+    from .periodic import branch_collocation, branch_orbit
 
     if branch.meta.get("method") != "collocation" or branch.stable is None:
         raise CasquealerError("locate_stability_changes needs a collocation branch with Floquet multipliers")
-    opts = branch.meta["options"]
-    base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
-    col = Collocation(base, opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
-    problem = col.problem()
-    w = col.weights(1.0)
-    w[-1] = (10.0 / max(np.ptp(branch.param), 1e-12)) ** 2
+    mesh_index = branch.meta["options"].get("mesh_index")
     out = []
     marginal = set(branch.meta.get("marginal_points", []))
     idx = [i for i in range(len(branch)) if not np.isnan(branch.multipliers[i]).any() and i not in marginal]
     for i, j in zip(idx[:-1], idx[1:]):
         if branch.stable[i] == branch.stable[j]:
             continue
+        # the segment between the two points on point i's mesh (re-meshed branches: point j re-expressed on it)
+        col = branch_collocation(branch, model, i)
+        base, problem = col.system, col.problem()
+        w = col.weights(1.0)
+        w[-1] = (10.0 / max(np.ptp(branch.param), 1e-12)) ** 2
         xa, xb = branch.x[i], branch.x[j]
+        if mesh_index is not None and mesh_index[i] != mesh_index[j]:
+            xb = col.pack(branch_orbit(branch, model, j))
+            xb[-1] = branch.param[j]
         data = col.data_value(xa)
         seg = _Segment(problem, base, col, xa, xb, data, w, tol)
         Ma, fa, _ = seg.monodromy(xa)
@@ -184,14 +187,12 @@ def confirm_by_simulation(branch: Branch, model, change: StabilityChange, period
     multiplier. Returns a dict per side with the measured growth factor per period, the
     predicted |mu|, and whether simulation agrees with the Floquet verdict.
     """
-    from .collocation import Collocation
+    from .periodic import branch_collocation
     from .simulate import simulate
 
-    opts = branch.meta["options"]
-    base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
-    col = Collocation(base, opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
     result = {}
     for side, i in (("before", change.between[0]), ("after", change.between[1])):
+        col = branch_collocation(branch, model, i)
         x = branch.x[i]
         orbit = col.orbit(x)
         fr = FloquetResult.from_monodromy(branch_monodromy(col, x), "condensation")
@@ -280,14 +281,13 @@ def _doubled_guess(col, x_pd: np.ndarray, h: float):
 
 def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max):
     """The period-2 branch born at a period doubling, by collocation on 2 ntst intervals."""
-    from .collocation import Collocation
-    from .periodic import _assemble, _merge, signal_measures
+    from .periodic import _assemble, _merge, branch_collocation, signal_measures
 
     opts = branch.meta["options"]
-    base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
-    col = Collocation(base, opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
+    col = branch_collocation(branch, model)
+    base = col.system
     guess, twice = _doubled_guess(col, change.x, h)
-    col2 = Collocation(base, 2 * opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
+    col2 = branch_collocation(branch, model, ntst=2 * opts["ntst"])
     problem = col2.problem()
     x_twice = col2.pack(twice)
     x_twice[-1] = change.x[-1]
@@ -333,16 +333,15 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
     parameter values (e.g. the other branch points): the run stops when it comes back to the
     primary branch there.
     """
-    from .collocation import Collocation
-    from .periodic import _assemble, _merge, signal_measures
+    from .periodic import _assemble, _merge, branch_collocation, signal_measures
 
     if change.kind == "period_doubling":
         return _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max)
     if change.kind != "branch_point":
         raise CasquealerError(f"switch_branch needs a branch point or a period doubling, got {change.kind}")
     opts = branch.meta["options"]
-    base = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name})
-    col = Collocation(base, opts["ntst"], opts["ncol"], opts["scheme"], param=branch.param_name)
+    col = branch_collocation(branch, model)
+    base = col.system
     problem = col.problem()
     x_bp = change.x
     data = col.data_value(x_bp)

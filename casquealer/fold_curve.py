@@ -609,10 +609,9 @@ def fold_setup(model: System, branch: Branch, param2: str | Sequence[str], param
         hb = ExactJenkinsHB(base, opts["harmonics"], opts["constant"], phase_dof=opts["phase_dof"])
         return hb_fold_setup(hb, base, branch.param_name, param2, param_weight)
     if method == "collocation":
-        from .collocation import Collocation
+        from .periodic import branch_collocation
 
-        col = Collocation(base, opts["ntst"], opts["ncol"], opts.get("scheme", "gauss"), param=branch.param_name)
-        return collocation_fold_setup(col, param2, param_weight)
+        return collocation_fold_setup(branch_collocation(branch, model), param2, param_weight)
     raise CasquealerError(f"no fold continuation for branches computed by {method!r}")
 
 

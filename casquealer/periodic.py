@@ -30,7 +30,8 @@ from .linear import HopfPoint
 from .mechanical import MechanicalModel
 from .system import System
 
-__all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures", "branch_orbit"]
+__all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures", "branch_orbit",
+           "branch_model", "branch_collocation", "hb_orbit_state"]
 
 N_MEASURE = 512  # uniform samples per period for the amplitude measures
 
@@ -326,6 +327,38 @@ def _returned_monitor(deviation: Callable[[np.ndarray], np.ndarray], weights: np
     return make
 
 
+def branch_model(branch: Branch, model: System, i: int | None = None) -> System:
+    """The model a branch was computed for: ``model`` with the branch's fixed parameters, smoothed
+    as the branch was (a collocation branch of a non-smooth model, ``meta["smoothing"]``), and the
+    continuation parameter at point ``i`` (None: its value in ``meta["params"]``)."""
+    if "smoothing" in branch.meta:
+        from .smoothing import smoothed
+
+        model = smoothed(model, branch.meta["smoothing"]["eps"])
+    pars = dict(branch.meta["params"])
+    if i is not None:
+        pars[branch.param_name] = float(branch.param[i])
+    return model.with_params(**pars)
+
+
+def branch_collocation(branch: Branch, model: System, i: int | None = None, ntst: int | None = None):
+    """The :class:`~casquealer.collocation.Collocation` (free parameter: the branch's) of a collocation
+    branch at point ``i``: its model (:func:`branch_model`) and its mesh, which differs from point to
+    point where the mesh was re-adapted along the branch (i = None: the first point's). ``ntst``:
+    another number of intervals, on a uniform mesh."""
+    from .collocation import Collocation
+
+    if branch.meta.get("method") != "collocation":
+        raise CasquealerError(f"not a collocation branch ({branch.meta.get('method')!r})")
+    opts = branch.meta["options"]
+    k = 0 if i is None else i
+    mesh = opts["meshes"][opts["mesh_index"][k]] if "mesh_index" in opts else opts.get("mesh")
+    if ntst is not None and ntst != opts["ntst"]:
+        mesh = None
+    return Collocation(branch_model(branch, model, i), int(ntst or opts["ntst"]), int(opts["ncol"]),
+                       opts.get("scheme", "gauss"), param=branch.param_name, mesh=mesh)
+
+
 def branch_orbit(branch: Branch, model: System, i: int):
     """The periodic orbit at point ``i`` of a branch as a :class:`~casquealer.orbit.PeriodicOrbit`
     (full first-order state; an HB orbit is its Fourier series, evaluated exactly), e.g. to start
@@ -333,20 +366,10 @@ def branch_orbit(branch: Branch, model: System, i: int):
     from .orbit import PeriodicOrbit
 
     x = branch.x[i]
-    if "smoothing" in branch.meta:  # a collocation branch of the smoothed model
-        from .smoothing import smoothed
-
-        model = smoothed(model, branch.meta["smoothing"]["eps"])
-    m = model.with_params(**{k: v for k, v in branch.meta["params"].items() if k != branch.param_name},
-                          **{branch.param_name: float(branch.param[i])})
-    opts = branch.meta["options"]
     if branch.meta["method"] == "collocation":
-        from .collocation import Collocation
-
-        mesh = opts["meshes"][opts["mesh_index"][i]] if "mesh_index" in opts else opts.get("mesh")
-        col = Collocation(m, opts["ntst"], opts["ncol"], opts.get("scheme", "gauss"), param=branch.param_name,
-                          mesh=mesh)
-        return col.orbit(x)
+        return branch_collocation(branch, model, i).orbit(x)
+    m = branch_model(branch, model, i)
+    opts = branch.meta["options"]
     hb = HarmonicBalance.from_options(m, opts)
     omega = float(x[-2])
 
@@ -530,7 +553,7 @@ def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBala
         "hill_disagreements": disagree, "floquet_time": time.perf_counter() - t0})
 
 
-def _hb_start_state(hb: HarmonicBalance, model: MechanicalModel, x: np.ndarray) -> np.ndarray:
+def hb_orbit_state(hb: HarmonicBalance, model: MechanicalModel, x: np.ndarray) -> np.ndarray:
     """State [q, q', w] at t = 0 of an HB orbit of a model with hysteretic joints: the slider
     positions from marching the joint over the HB deflection (as the AFT does)."""
     from .jenkins import jenkins_force_samples
@@ -569,7 +592,7 @@ def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: H
             continue
         m = model.with_params(**{branch.param_name: x[-1]})
         try:
-            orb = event_driven_orbit(m, _hb_start_state(hb, m, x), 2 * np.pi / x[-2])
+            orb = event_driven_orbit(m, hb_orbit_state(hb, m, x), 2 * np.pi / x[-2])
         except Exception as exc:  # noqa: BLE001 - reported per point, the branch keeps its HB data
             results.append(None)
             ed.append({"error": f"{type(exc).__name__}: {exc}"[:200]})

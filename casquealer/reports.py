@@ -312,10 +312,10 @@ class BranchCorrector:
             self.hb = HarmonicBalance.from_options(self.base, opts)
             self.problem = self.hb.continuation_problem(self.param)
         elif self.method == "collocation":
-            from .collocation import Collocation
+            from .periodic import branch_collocation
 
-            self.col = Collocation(self.base, int(opts["ntst"]), int(opts["ncol"]), opts.get("scheme", "gauss"),
-                                   param=self.param)
+            self.col = branch_collocation(branch, model)
+            self.base = self.col.system
             self.problem = self.col.problem()
         else:
             raise CasquealerError(f"cannot solve points of a {self.method!r} branch")

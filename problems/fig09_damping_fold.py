@@ -118,7 +118,7 @@ def event_driven_checks(d=0.3, H=tuple(range(1, 16, 2))):
     """At one damping: the HB {1} and the converged HB folds, and what event-driven simulation
     says on either side (an orbit below the fold, decay to the equilibrium above it)."""
     from casquealer.jenkins import event_driven_orbit, simulate_to_periodic
-    from casquealer.periodic import _hb_start_state
+    from casquealer.periodic import hb_orbit_state
 
     m = _model(d)
     hp = upper_hopf(d)
@@ -134,14 +134,14 @@ def event_driven_checks(d=0.3, H=tuple(range(1, 16, 2))):
     upper = [i for i in range(int(np.argmax(bH.param)) + 1) if bH.param[i] > 0.9 * fH][::3]
     for i in upper[-3:]:
         mi = m.with_params(kt=float(bH.param[i]))
-        orb = event_driven_orbit(mi, _hb_start_state(hb[H[-1]], mi, bH.x[i]), 2 * np.pi / bH.omega[i])
+        orb = event_driven_orbit(mi, hb_orbit_state(hb[H[-1]], mi, bH.x[i]), 2 * np.pi / bH.omega[i])
         lines.append(f"  kt = {bH.param[i]:.4f}: HB x_amp = {bH.amplitude('x', 'peak')[i]:.5f}, event-driven "
                      f"x_amp = {orb.amplitude('x'):.5f}, T = {orb.T:.5f} (HB {2 * np.pi / bH.omega[i]:.5f}), "
                      f"{'stable' if orb.floquet.stable else 'unstable'}")
     ifold = int(np.argmax(bH.param))
     for kt in (0.97 * fH, 1.03 * fH):
         mi = m.with_params(kt=kt)
-        r = simulate_to_periodic(mi, _hb_start_state(hb[H[-1]], mi, bH.x[ifold]), t_max=3000.0)
+        r = simulate_to_periodic(mi, hb_orbit_state(hb[H[-1]], mi, bH.x[ifold]), t_max=3000.0)
         lines.append(f"  kt = {kt:.3f} ({kt / fH:.2f} x fold), simulated from the fold orbit: {r.status}"
                      + (f", x_amp = {r.amplitude('x'):.4f}" if r.status == "periodic" else ""))
     # between the two folds: HB {1} predicts orbits that do not exist
@@ -149,7 +149,7 @@ def event_driven_checks(d=0.3, H=tuple(range(1, 16, 2))):
     i1 = int(np.argmin(np.where(b1.amplitude("x", "peak") > b1.amplitude("x", "peak")[np.argmax(b1.param)],
                                 np.abs(b1.param - kt_mid), np.inf)))
     mi = m.with_params(kt=float(b1.param[i1]))
-    r = simulate_to_periodic(mi, _hb_start_state(hb[1], mi, b1.x[i1]), t_max=3000.0)
+    r = simulate_to_periodic(mi, hb_orbit_state(hb[1], mi, b1.x[i1]), t_max=3000.0)
     lines.append(f"  kt = {b1.param[i1]:.2f} (between the folds), simulated from the stable HB {{1}} orbit "
                  f"(x_amp {b1.amplitude('x', 'peak')[i1]:.3f}): {r.status}")
     return lines, f1, fH

@@ -226,7 +226,7 @@ def test_paper_fold_more_harmonics_and_event_driven(elasto):
     """HB {1,3,...,15}: the cusp moves to dx = dy = 0.588; at dx = dy = 0.3 the upper fold is at
     kt = 81.7 (HB {1}: 181), confirmed by event-driven simulation on both sides of it."""
     from casquealer.jenkins import event_driven_orbit, simulate_to_periodic
-    from casquealer.periodic import _hb_start_state
+    from casquealer.periodic import hb_orbit_state
 
     H = list(range(1, 16, 2))
     m = elasto.with_params(dx=0.3, dy=0.3)
@@ -239,10 +239,10 @@ def test_paper_fold_more_harmonics_and_event_driven(elasto):
     hb = ExactJenkinsHB(m, H, phase_dof=bH.meta["options"]["phase_dof"])
     i = int(np.argmax(bH.param)) - 1
     mi = m.with_params(kt=float(bH.param[i]))
-    orb = event_driven_orbit(mi, _hb_start_state(hb, mi, bH.x[i]), 2 * np.pi / bH.omega[i])
+    orb = event_driven_orbit(mi, hb_orbit_state(hb, mi, bH.x[i]), 2 * np.pi / bH.omega[i])
     assert abs(orb.amplitude("x") - bH.amplitude("x", "peak")[i]) < 2e-3 * orb.amplitude("x")
     beyond = m.with_params(kt=1.03 * fH)
-    r = simulate_to_periodic(beyond, _hb_start_state(hb, beyond, bH.x[i]), t_max=3000.0)
+    r = simulate_to_periodic(beyond, hb_orbit_state(hb, beyond, bH.x[i]), t_max=3000.0)
     assert r.status == "equilibrium"
     fc = continue_folds(m, bH, max(bH.folds, key=lambda f: f.value), ("dx", "dy"), (0.005, 1.0),
                         bounds1=(1.0, 1e4), ds_max=0.3, progress=False)
