@@ -779,8 +779,9 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
     remesh = (nonsmooth and not from_hopf) if remesh is None else bool(remesh)
     if remesh and from_hopf:
         raise ParameterError("remesh=True needs an orbit start (a Hopf start keeps its mesh)")
-    monitor_factory = _returned_monitor(deviation if from_hopf else (lambda x: np.ones(1)), weights[:nY] if from_hopf
-                                        else np.ones(1), amplitude_bound, lambda x: np.max(np.abs(x[:nY])))
+    # a branch from an orbit may run into a Hopf point too (e.g. the kt branch of Fig. 8a continued
+    # from a simulated orbit): the return to the equilibrium is watched for every start
+    monitor_factory = _returned_monitor(deviation, weights[:nY], amplitude_bound, lambda x: np.max(np.abs(x[:nY])))
     opt = ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-7, max_steps=max_steps, bounds=bounds, newton_tol=tol,
                               method=method, solver=solver, progress=progress,
                               label=f"collocation N={ntst} m={ncol} in {param}", close_tol=1e-4)
@@ -791,7 +792,7 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
     else:
         runs = _run(problem, x0, n_x, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
                     monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction,
-                    _mirror_guard(base, param, deviation, weights[:nY]) if from_hopf else None, invariant)
+                    _mirror_guard(base, param, deviation, weights[:nY]), invariant)
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     returned = _returned_ends(runs)

@@ -5,14 +5,16 @@ a fold near kt = 1 into a stable branch of nearly constant amplitude; from the H
 kt = 32 an unstable small-amplitude branch runs on to kt -> infinity, parallel to the stable one
 (bifurcation from infinity). (b) at kt = 60, the amplitudes of both orbits are proportional to FR.
 HB {1} as the paper used; stability from the event-driven orbit shot from each HB point
-(saltation matrices), whose amplitude is the more accurate answer.
+(saltation matrices), whose amplitude is the more accurate answer. The full run adds the
+large-amplitude kt branch by collocation of the smoothed joint (eps = 1e-2), continued both ways
+from the simulated orbit at kt = 60: down through the fold near kt = 1 to the Hopf point near 4.
 """
 
 import numpy as np
 
 import matplotlib.pyplot as plt
 
-from casquealer import BrakeModel, continue_hb, hopf_points
+from casquealer import BrakeModel, continue_collocation, continue_hb, hopf_points
 from casquealer.discovery import find_periodic_orbits
 from casquealer.jenkins import event_driven_orbit
 from casquealer.plotting import draw_branch, label, save_figure
@@ -41,9 +43,14 @@ def run(out, quick=False):
     small = continue_hb(model.with_params(kt=float(low.param[i60])), "FR", (np.append(t, 2 * np.pi / low.omega[i60]),
                         np.vstack([q, q[:1]])), harmonics=[1], bounds=FR_BOUNDS, direction="both", stability=False)
 
+    col = None if quick else continue_collocation(m60, "kt", big, bounds=KT_BOUNDS, direction="both", ds_max=50.0,
+                                                  max_steps=1500)
     fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(13, 4.6))
     for br in kt_branches:
-        draw_branch(ax_a, br, "x", "peak")
+        draw_branch(ax_a, br, "x", "peak", color="C0", label="HB {1}" if br is kt_branches[0] else None)
+    if col is not None:
+        draw_branch(ax_a, col, "x", "peak", color="C2", label="collocation (smoothed joint)")
+        ax_a.legend(fontsize=8)
     ax_a.set_xscale("log")
     ax_a.set_xlabel(label("kt"))
     ax_a.set_ylabel("$x_{amp}$ [mm] (half peak-to-peak)")
@@ -56,7 +63,8 @@ def run(out, quick=False):
     ax_b.set_title("b) FR as parameter, kt = 60")
     ax_b.legend()
     files = [str(save_figure(fig, out / "fig08.png", pdf=True))]
-    for tag, br in (("kt_low", kt_branches[0]), ("kt_high", kt_branches[1]), ("FR_stable", fr_big), ("FR_unstable", small)):
+    saved = [("kt_low", kt_branches[0]), ("kt_high", kt_branches[1]), ("FR_stable", fr_big), ("FR_unstable", small)]
+    for tag, br in saved + ([("kt_collocation", col)] if col is not None else []):
         files.append(str(br.save(out / f"fig08_{tag}.json")))
         files.append(str(br.save(out / f"fig08_{tag}.csv")))
 
@@ -66,7 +74,13 @@ def run(out, quick=False):
     if low_folds:
         comps.append(Comparison("fold point kt (lower branch)", 1.0, low_folds[0], 0.5, "HB {1}, fold located",
                                 "paper: 'at around kt = 1'"))
-    lines = [br.summary() for br in kt_branches]
+    if col is not None:
+        c_folds = [f.value for f in col.folds if abs(f.value - hps[0].value) > 1e-3]
+        if c_folds:
+            comps.append(Comparison("fold point kt (lower branch), collocation", 1.0, min(c_folds), 0.5,
+                                    f"collocation N = {col.meta['options']['ntst']}, smoothed joint eps = "
+                                    f"{col.meta['smoothing']['eps']:g}", "paper: 'at around kt = 1'"))
+    lines = [br.summary() for br in kt_branches] + ([col.summary()] if col is not None else [])
     lines += [f"criticality at the Hopf points: {[br.special[0].info.get('criticality') for br in kt_branches]}"]
     for br in kt_branches:
         if br.stable is not None:
