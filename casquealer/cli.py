@@ -118,6 +118,7 @@ def cmd_branch(args) -> int:
 
 
 def _run_studies(studies, out: Path, quick: bool, report: bool = False) -> int:
+    out = Path(out).resolve()  # files are recorded with absolute paths: the summary is usable from anywhere
     failed = 0
     t_all = time.perf_counter()
     results = []

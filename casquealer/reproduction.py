@@ -91,7 +91,7 @@ def load_summary(out: Path) -> tuple[dict, list[StudyResult]]:
     return doc, [StudyResult.from_json(d) for d in doc["studies"]]
 
 
-def results_markdown(out: Path, image_dir: Path, figures: Sequence[str] = ("fig06", "fig08"),
+def results_markdown(out: Path, image_dir: Path, figures: Sequence[str] = ("fig06", "fig09"),
                      relative_to: Path | None = None) -> str:
     """The README's results section from the run in ``out``: the figures of the studies named in
     ``figures`` (copied into ``image_dir``, linked relative to ``relative_to``) and the full
@@ -121,7 +121,7 @@ def results_markdown(out: Path, image_dir: Path, figures: Sequence[str] = ("fig0
 
 
 def update_readme(readme: Path, out: Path, image_dir: Path | None = None,
-                  figures: Sequence[str] = ("fig06", "fig08")) -> Path:
+                  figures: Sequence[str] = ("fig06", "fig09")) -> Path:
     """Replace the section between :data:`RESULTS_BEGIN` and :data:`RESULTS_END` of ``readme``
     by :func:`results_markdown` of the run in ``out`` (figures into ``image_dir``, default
     ``docs/results`` next to the README)."""

@@ -52,7 +52,7 @@ def test_summary_round_trip_and_readme_section(tmp_path):
     assert res[0].comparisons[0].difference == pytest.approx(0.002) and res[0].comparisons[0].ok
     readme = tmp_path / "README.md"
     readme.write_text(f"# title\n\n## Results\n\n{RESULTS_BEGIN}\nold text\n{RESULTS_END}\n\n## After\n")
-    update_readme(readme, out)
+    update_readme(readme, out, figures=("fig06", "fig08"))
     text = readme.read_text()
     assert "old text" not in text and text.startswith("# title") and text.rstrip().endswith("## After")
     assert "| fig06 | fig06 quantity | 7 | 7.002 | +0.002 | 0.5 | yes | HB {1} (around) |" in text
@@ -61,7 +61,7 @@ def test_summary_round_trip_and_readme_section(tmp_path):
         img = tmp_path / "docs" / "results" / f"{name}.png"
         assert img.stat().st_size > 0 and f"](docs/results/{name}.png)" in text
     # a second update replaces the section again (idempotent apart from the date)
-    update_readme(readme, out)
+    update_readme(readme, out, figures=("fig06", "fig08"))
     assert readme.read_text().count(RESULTS_BEGIN) == 1
 
 
@@ -74,7 +74,7 @@ def test_readme_section_errors(tmp_path):
     readme = tmp_path / "R.md"
     readme.write_text("no markers")
     with pytest.raises(CasquealerError, match="markers"):
-        update_readme(readme, out)
+        update_readme(readme, out, figures=("fig06",))
 
 
 @pytest.mark.slow
@@ -99,7 +99,7 @@ def test_quick_reproduction_matches_the_paper(tmp_path):
         for ext in (".png", ".pdf", ".csv"):
             files = [Path(f) for f in r.files if f.endswith(ext)]
             if ext == ".pdf":
-                files = [f.with_suffix(".pdf") for f in r.files if f.endswith(".png")]
+                files = [Path(f).with_suffix(".pdf") for f in r.files if f.endswith(".png")]
             assert files, (r.name, ext)
             assert all(f.is_file() and f.stat().st_size > 0 for f in files), (r.name, ext)
     for name in ("report.md", "report.html", "log.txt", "summary.json"):
