@@ -18,7 +18,8 @@ the slip threshold. Closed forms:
   slip-onset angle theta* = 2 arcsin(sqrt r),
   k_eq = kt / (2 pi) g(2 theta*), k_diss = 4 FR / (pi A) (1 - r), g(x) = x - sin x;
 * elasto-slip joint, memoryless eq. (2) as printed: k_eq = kt / pi g(2 arcsin r), the same k_diss;
-* below the slip amplitude (A <= FR/kt) both elasto-slip laws stick: k_eq = kt, k_diss = 0.
+* below the slip amplitude (A <= FR/kt) both elasto-slip laws stick: k_eq = kt, k_diss = 0;
+* Coulomb slider (the limit kt -> infinity of both): k_eq = 0, k_diss = 4 FR / (pi A).
 
 The numeric :func:`casquealer.jenkins.describing_function` documents the derivation.
 """
@@ -28,14 +29,14 @@ from __future__ import annotations
 import casadi as ca
 
 from .errors import ParameterError
-from .joints import ElastoSlipJoint, Joint, PolynomialJoint
+from .joints import CoulombSlider, ElastoSlipJoint, Joint, PolynomialJoint
 
 __all__ = ["describing_gains", "has_describing_function"]
 
 
 def has_describing_function(joint: Joint) -> bool:
     """Whether :func:`describing_gains` knows the joint's law."""
-    if isinstance(joint, PolynomialJoint):
+    if isinstance(joint, (PolynomialJoint, CoulombSlider)):
         return True
     return isinstance(joint, ElastoSlipJoint) and joint.law in ("hysteretic", "memoryless")
 
@@ -51,6 +52,8 @@ def describing_gains(joint: Joint, A: ca.SX, omega: ca.SX, p) -> tuple[ca.SX, ca
     closed form."""
     if isinstance(joint, PolynomialJoint):
         return p["kln"] + 0.75 * p["knl"] * A**2, p["dln"] * omega
+    if isinstance(joint, CoulombSlider):
+        return ca.SX(0.0), 4.0 * p["FR"] / (ca.pi * ca.fmax(A, 1e-300))
     if not has_describing_function(joint):
         raise ParameterError(f"no closed-form describing function for {joint.describe()}; use forces='aft'")
     kt, FR = p["kt"], p["FR"]

@@ -37,7 +37,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .errors import CasquealerError, ParameterError
+from .errors import CasquealerError, ConvergenceError, ParameterError
 from .mechanical import MechanicalModel
 
 __all__ = ["HarmonicBalance", "default_n_time"]
@@ -323,6 +323,29 @@ class HarmonicBalance:
             r = self.balance(X, w, p)
             cache[key] = ca.Function("hb_balance", [c, w, p], [r, ca.jacobian(r, ca.vertcat(c, w))])
         return cache[key]
+
+    def solve(self, coefficients: np.ndarray, omega: float, tol: float = 1e-10, max_iter: int = 30) -> tuple:
+        """One HB solution at the model's parameters (no continuation) from a guess: Newton on the
+        balance and the integral phase condition against the guess. Returns (coefficients, omega,
+        stats); raises ConvergenceError when Newton fails or the orbit collapses to zero."""
+        from .continuation import newton
+
+        c0 = np.asarray(coefficients, float)
+        f = self.balance_function()
+        p = self.model.param_vector()
+        row = np.r_[self._shift_matrix() @ c0, 0.0]  # d/d[c, omega] of <c, G c0>
+
+        def fun(z):
+            r, J = f(z[:-1], z[-1], p)
+            return np.append(np.asarray(r).ravel(), row @ z), np.vstack([np.asarray(J), row])
+
+        z, st = newton(fun, np.r_[c0, omega], tol=tol * max(1.0, float(np.max(np.abs(c0)))), max_iter=max_iter)
+        st.pop("_jacobian", None)
+        if not st["converged"]:
+            raise ConvergenceError(f"HB solve did not converge (|F| = {st['residual']:.2e} after {st['iterations']} iterations)")
+        if np.linalg.norm(z[:-1]) < 1e-6 * np.linalg.norm(c0):
+            raise ConvergenceError("HB solve collapsed to the equilibrium (trivial solution)")
+        return z[:-1], float(z[-1]), st
 
     # -- starting points ------------------------------------------------------------------------
     def from_mode(self, phi_q: np.ndarray, omega: float, amplitude: float) -> np.ndarray:

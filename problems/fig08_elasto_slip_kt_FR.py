@@ -16,7 +16,9 @@ import matplotlib.pyplot as plt
 
 from casquealer import BrakeModel, continue_collocation, continue_hb, hopf_points
 from casquealer.discovery import find_periodic_orbits
+from casquealer.hb import HarmonicBalance
 from casquealer.jenkins import event_driven_orbit
+from casquealer.joints import CoulombSlider
 from casquealer.plotting import draw_branch, label, save_figure
 from casquealer.study import Comparison, Study, StudyResult
 
@@ -82,6 +84,7 @@ def run(out, quick=False):
                                     f"{col.meta['smoothing']['eps']:g}", "paper: 'at around kt = 1'"))
     lines = [br.summary() for br in kt_branches] + ([col.summary()] if col is not None else [])
     lines += [f"criticality at the Hopf points: {[br.special[0].info.get('criticality') for br in kt_branches]}"]
+    lines += coulomb_limit(model, hps)
     for br in kt_branches:
         if br.stable is not None:
             lines.append("  stability changes: " + "; ".join(f"{c['kind']} near kt = {c['param']:.4f}"
@@ -101,6 +104,29 @@ def run(out, quick=False):
     lines.append(f"kt = 60, FR = 5: event-driven orbit x_amp = {ed.amplitude('x'):.5f}, T = {ed.T:.6f}; HB {{1}} "
                  f"x_amp = {hb_at5:.5f} (difference {abs(hb_at5 - ed.amplitude('x')) / ed.amplitude('x'):.2e})")
     return StudyResult("fig08", files, comps, "\n".join(lines))
+
+
+def coulomb_limit(model, hps, kt_far: float = 1e6) -> list[str]:
+    """The kt -> infinity limit computed directly: the pure Coulomb slider's exact HB {1} (describing
+    function k_eq = 0, k_diss = 4 FR / (pi A)), solved from the end of each exact-HB {1} kt branch
+    continued to ``kt_far``; the branches approach it like kt^(-1/2)."""
+    coulomb = HarmonicBalance(BrakeModel(CoulombSlider(), **{k: v for k, v in model.params.items()
+                                                           if k not in ("kt", "FR")}, FR=model.param("FR")),
+                              [1], forces="describing")
+    lines = []
+    for hp, name in zip(hps, ("stable (from the lower Hopf point)", "unstable (from the upper Hopf point)")):
+        br = continue_hb(model, "kt", hp, harmonics=[1], bounds=(KT_BOUNDS[0], kt_far), forces="describing",
+                         ds_max=50.0, stability=False)
+        iend = int(np.argmax(br.param))
+        far = br.param > 10.0  # beyond every fold: amplitude a function of kt
+        o = np.argsort(br.param[far])
+        a200 = float(np.interp(KT_BOUNDS[1], br.param[far][o], br.amplitude("x")[far][o]))
+        c, w, _ = coulomb.solve(br.x[iend][:-2], br.x[iend][-2])
+        a_lim = float(np.abs(coulomb.complex_amplitudes(np.r_[c, w, 0.0]))[0])
+        lines.append(f"kt -> infinity, {name} orbit: pure Coulomb slider (exact HB {{1}}) x_amp = {a_lim:.5f}, "
+                     f"omega = {w:.6f}; exact HB {{1}} branch: x_amp = {a200:.5f} at kt = {KT_BOUNDS[1]:g}, "
+                     f"{br.amplitude('x')[iend]:.5f} at kt = {br.param[iend]:.0e}")
+    return lines
 
 
 PROBLEM = Study("fig08", "Fig. 8: elasto-slip joint, kt and FR as parameters", run)

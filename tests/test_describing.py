@@ -71,3 +71,20 @@ def test_describing_forces_bad_input(poly):
         HarmonicBalance(poly, [1, 3], forces="describing")
     with pytest.raises(ParameterError, match="forces"):
         HarmonicBalance(poly, [1], forces="exact")
+
+
+def test_coulomb_slider_is_the_kt_to_infinity_limit(elasto):
+    # paper Sec. 3.2: kt -> infinity is the pure Coulomb friction joint; the exact HB {1} branches
+    # approach its solution (kt^(-1/2) convergence of the describing function)
+    from casquealer.joints import CoulombSlider
+
+    coulomb = HarmonicBalance(cq.BrakeModel(CoulombSlider()), [1], forces="describing")
+    hp = cq.hopf_points(elasto, "kt", (0.3, 200.0), n=2001)[0]
+    br = cq.continue_hb(elasto, "kt", hp, harmonics=[1], bounds=(0.3, 1e6), forces="describing", ds_max=50.0,
+                        stability=False)
+    i = int(np.argmax(br.param))
+    c, w, _ = coulomb.solve(br.x[i][:-2], br.x[i][-2])
+    a = np.abs(coulomb.complex_amplitudes(np.r_[c, w, 0.0]))
+    assert a[0] == pytest.approx(br.amplitude("x")[i], rel=1e-3) and w == pytest.approx(br.omega[i], rel=1e-4)
+    with pytest.raises(ParameterError, match="linearisation"):
+        cq.hopf_points(cq.BrakeModel(CoulombSlider()), "kx", (3.0, 40.0))
