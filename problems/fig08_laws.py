@@ -11,7 +11,8 @@ differences are the laws', not the discretisation's), on the paper's three nonli
    from the Hopf point near kt = 32 a small unstable branch runs on to kt -> infinity;
 2. Fig. 10: at kt = 60 an isola between folds near kx = 7 and kx = 33;
 3. Fig. 9: as the damping dx = dy grows the fold meets the upper Hopf point near d = 0.6
-   (computed in ``fig09_damping_fold``, which runs the default, hysteretic law).
+   (computed in ``fig09_damping_fold`` for the default, hysteretic law; not evaluated for the
+   memoryless law, see the table).
 
 The amplitude's proportionality to FR (Fig. 8b) holds for both laws exactly: both are positively
 homogeneous in (u, FR), their describing functions depend on FR / (kt A) only.
@@ -115,7 +116,11 @@ def run(out, quick=False):
              f"| isola at kt = 60, folds 'at kx = 7 and 33' | closed: {h[7]}, folds {h[8][0]:.4f}, {h[8][-1]:.4f}, "
              f"largest x_amp {h[9]:.0f} mm | closed: {m[7]}, folds {m[8][0]:.4f}, {m[8][-1]:.4f}, largest "
              f"x_amp {m[9]:.0f} mm |",
-             "| x_amp proportional to FR | exact (homogeneous in (u, FR)) | exact (homogeneous in (u, FR)) |"]
+             "| x_amp proportional to FR | exact (homogeneous in (u, FR)) | exact (homogeneous in (u, FR)) |",
+             "| fold meets the upper Hopf point as dx = dy grows, 'at about 0.6' | 0.574 (HB {1}), 0.588 (HB {1,...,15}): "
+             "study fig09 | not evaluated: its HB {1} branches leave the Hopf points through a square-root corner at "
+             "slip onset (k_eq - kt ~ -(A - FR/kt)^(1/2)) that the continuation does not pass, and at dx = dy = 0.3 "
+             "no hysteretic orbit seeds a memoryless one |"]
     verdict = (f"Only the hysteretic element reproduces the subcritical Hopf point at kt = {h[1]:.2f} with a single "
                f"fold near kt = 1 ({h[4][0]:.4f}); the memoryless law leaves the Hopf point towards larger kt "
                f"(after the stuck joint's vertical segment) and turns at kt = {max(m[4]):.4f} before its fold at "
