@@ -17,7 +17,7 @@ from .errors import ParameterError
 __all__ = ["Joint", "PolynomialJoint", "ElastoSlipJoint", "CoulombSlider", "DEFAULT_EPS", "check_eps"]
 
 #: default sharpness parameter of the smoothed elasto-slip law, chosen from the convergence table
-#: of casquealer.smoothing: at eps = 1e-2 the kt = 60 isola's folds are within 5e-5 of the
+#: of benchmarks/bench_smoothing_convergence.py: at eps = 1e-2 the kt = 60 isola's folds are within 5e-5 of the
 #: event-driven ones and the orbits' periods within 2e-6, amplitudes within 4e-4 (small unstable
 #: orbit; 2e-7 for the large one) -- better than HB {1,3,5} -- while whole branches stay cheap to
 #: continue; eps = 1e-3 is ~100 x more accurate (errors O(eps^2)) but needs ~5 x more steps
