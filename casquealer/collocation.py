@@ -1592,6 +1592,15 @@ def adapt_mesh(orbit: PeriodicOrbit, ntst: int | None = None) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # initial orbits
 # ------------------------------------------------------------------------------------------
+def hopf_state_vector(hp: "HopfPoint", system: System) -> np.ndarray:
+    """The Hopf eigenvector in ``system``'s full state [q, q', w]: zeros for the joints' internal
+    states, which the linearisation about the stuck equilibrium freezes (w' = 0 there)."""
+    v = np.asarray(hp.eigenvector, complex)
+    if len(v) > system.n_states:
+        raise ParameterError(f"the Hopf eigenvector has {len(v)} components, the system {system.n_states} states")
+    return np.r_[v, np.zeros(system.n_states - len(v), complex)]
+
+
 def initial_orbit_from_hopf(hp: "HopfPoint", system: System | None = None, amplitude: float = 1e-2,
                             n: int = 64) -> PeriodicOrbit:
     """Small-amplitude orbit of a Hopf point (the linear approximation).
@@ -1601,7 +1610,7 @@ def initial_orbit_from_hopf(hp: "HopfPoint", system: System | None = None, ampli
     """
     system = system or hp.model
     yeq = system.equilibrium()
-    v = np.asarray(hp.eigenvector, complex)
+    v = hopf_state_vector(hp, system)
     tau = np.linspace(0.0, 1.0, n + 1)
     y = yeq[None, :] + amplitude * np.real(v[None, :] * np.exp(2j * np.pi * tau)[:, None])
     phi = lambda s: yeq[None, :] + amplitude * np.real(v[None, :] * np.exp(2j * np.pi * np.asarray(s))[:, None])
@@ -1622,7 +1631,7 @@ def _from_hopf(system: System, hp, ntst: int, ncol: int, scheme: str, mesh, solv
     col = Collocation(base, ntst, ncol, scheme, param=hp.param, mesh=mesh)
     tab, core = col.tab, col.core
     yeq = base.equilibrium()
-    v = np.asarray(hp.eigenvector, complex)
+    v = hopf_state_vector(hp, base)
     tn = node_times(col.mesh, tab)
     phi = np.real(v[None, None, :] * np.exp(2j * np.pi * tn)[:, :, None])  # (N, m+1, n)
     Phi = phi[:, 1:, :].ravel()

@@ -608,18 +608,6 @@ def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: H
 
 
 # -- collocation ------------------------------------------------------------------------------------
-def _hopf_with_internal_states(hp: HopfPoint, model: System) -> HopfPoint:
-    """The Hopf point with its eigenvector padded by zeros for the joints' internal states: the
-    linearisation about the stuck equilibrium freezes the sliders (w' = 0 there, w = 0), so the
-    critical mode has no slider component; ``model`` becomes the Hopf point's model."""
-    import dataclasses
-
-    v = np.asarray(hp.eigenvector, complex)
-    if len(v) < model.n_states:
-        v = np.r_[v, np.zeros(model.n_states - len(v), complex)]
-    return dataclasses.replace(hp, eigenvector=v, model=model.with_params(**{hp.param: hp.value}))
-
-
 def continue_collocation(model: System, param: str, start: Any, ntst: int | None = None, ncol: int = 4,
                          bounds: tuple[float, float] | None = None, *, scheme: str = "gauss",
                          direction: int | str = +1, ds: float = 0.02, ds_max: float = 2.0, max_steps: int = 2000,
@@ -709,8 +697,7 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
 
         eps_t = check_eps(DEFAULT_EPS if smoothing is None else smoothing)
         if from_hopf:
-            base = smoothed(base, eps_t)
-            start = _hopf_with_internal_states(start, base)
+            base = smoothed(base, eps_t)  # the Hopf mode gets zero slider components (hopf_state_vector)
             smoothing_meta = {"eps": eps_t, "schedule": [], "note": "started at a Hopf point: no homotopy needed"}
     if from_hopf:
         orbit0 = periodic_orbit(base, start, ntst=ntst, ncol=ncol, scheme=scheme, mesh=mesh,
