@@ -581,7 +581,6 @@ def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: H
     period are stored beside the HB values (``meta["event_driven"]``) so the HB truncation
     error can be read off; a point whose shooting fails gets no verdict.
     """
-    from .floquet import FloquetResult
     from .jenkins import event_driven_orbit
 
     results, ed = [], []
@@ -597,8 +596,7 @@ def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: H
             results.append(None)
             ed.append({"error": f"{type(exc).__name__}: {exc}"[:200]})
             continue
-        res = FloquetResult.from_monodromy(orb.floquet.monodromy, "event-driven saltation monodromy")
-        results.append(res)
+        results.append(orb.floquet)  # saltation monodromy, neutral slider directions already set apart
         ed.append({"period": float(orb.T), "x_amp_peak": float(orb.amplitude("x")),
                    "n_zero": int(orb.floquet.n_zero), "neutral": len(orb.floquet.neutral)})
     return _attach_stability(branch, results, {
