@@ -12,10 +12,10 @@ if "numpy" not in _sys.modules:
 
 from .errors import CasquealerError, ConvergenceError, ParameterError
 from .system import FirstOrderSystem, System
-from .joints import ElastoSlipJoint, Joint, PolynomialJoint
+from .joints import CoulombSlider, ElastoSlipJoint, Joint, PolynomialJoint
 from .mechanical import JointAttachment, MechanicalModel
 from .brake import BrakeModel
-from .vanderpol import VanDerPol
+from .vanderpol import BautinOscillator, SelfExcitedOscillator, VanDerPol
 from .linear import HopfPoint, Sweep, eigen, eigenvalues, hopf_points, joint_strain_ev, sweep
 from .hopf_curve import HopfCurve, hopf_curve, hopf_curves
 from .branch import Branch, BranchPoint

@@ -18,7 +18,7 @@ back to the equilibrium is stopped there and the Hopf point it meets is located.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from .hb import HarmonicBalance
 from .linear import HopfPoint
 from .mechanical import MechanicalModel
 from .system import System
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .collocation import Collocation
 
 __all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures", "branch_orbit",
            "branch_model", "branch_collocation", "hb_orbit_state"]
@@ -341,7 +344,7 @@ def branch_model(branch: Branch, model: System, i: int | None = None) -> System:
     return model.with_params(**pars)
 
 
-def branch_collocation(branch: Branch, model: System, i: int | None = None, ntst: int | None = None):
+def branch_collocation(branch: Branch, model: System, i: int | None = None, ntst: int | None = None) -> "Collocation":
     """The :class:`~casquealer.collocation.Collocation` (free parameter: the branch's) of a collocation
     branch at point ``i``: its model (:func:`branch_model`) and its mesh, which differs from point to
     point where the mesh was re-adapted along the branch (i = None: the first point's). ``ntst``:
