@@ -69,6 +69,9 @@ class BrakeModel(MechanicalModel):
             raise ParameterError(f"unknown joint {joint!r}; choose one of {', '.join(joints)}")
         return cls(joints[joint](), **overrides)
 
+    def _replace_joints(self, replace):
+        self.joint = replace(self.joint)
+
     def _attachments(self):
         return [JointAttachment(self.joint, lambda p: ca.vertcat(ca.cos(p["alpha"]), ca.sin(p["alpha"]), 1.0))]
 

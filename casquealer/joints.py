@@ -233,9 +233,7 @@ class ElastoSlipJoint(Joint):
         return ca.SX(0.0)
 
     def describe(self) -> str:
-        if self.law == "smoothed":
-            return f"ElastoSlipJoint(law='smoothed', eps={self.param_defaults['eps']:g})"
-        return f"ElastoSlipJoint(law={self.law!r})"
+        return f"ElastoSlipJoint(law={self.law!r})"  # eps, for the smoothed law, is a model parameter
 
 
 class CoulombSlider(Joint):

@@ -12,6 +12,7 @@ reduced finite-element model, a Van der Pol oscillator -- plugs in the same way.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -47,6 +48,9 @@ class MechanicalModel(System):
 
     def __init__(self, **overrides: float):
         self.attachments: list[JointAttachment] = list(self._attachments())
+        replace = getattr(self, "_joint_replacement", None)
+        if replace is not None:
+            self.attachments = [JointAttachment(replace(a.joint), a.direction, a.name) for a in self.attachments]
         defaults = dict(self.base_params)
         positive = list(self.base_positive)
         for att in self.attachments:
@@ -58,6 +62,22 @@ class MechanicalModel(System):
                     for att in self.attachments for w in att.joint.internal_names]
         self.state_names = list(self.dof_names) + [f"{d}_dot" for d in self.dof_names] + internal
         super().__init__(**overrides)
+
+    def with_joints(self, replace: Callable[[Joint], Joint]) -> "MechanicalModel":
+        """The same model with every joint j replaced by ``replace(j)`` (same class, directions and
+        parameter values; parameters the new joints add take their defaults). It is a new symbolic
+        model with caches of its own: build it once and derive parameter variants with
+        :meth:`with_params` (e.g. :func:`casquealer.smoothing.smoothed` caches it)."""
+        new = copy.copy(self)
+        new.__dict__ = {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+        new._replace_joints(replace)
+        MechanicalModel.__init__(new, **self.params)
+        return new
+
+    def _replace_joints(self, replace: Callable[[Joint], Joint]) -> None:
+        """Hook of :meth:`with_joints`: make :meth:`__init__` build the attachments with the new
+        joints. Models that keep their joints as attributes (BrakeModel.joint) replace those."""
+        self._joint_replacement = replace
 
     # -- pieces a subclass defines ------------------------------------------------------
     def mass_matrix(self, p: ParamSymbols) -> ca.SX:

@@ -101,28 +101,23 @@ def smoothed(model: System, eps: float = DEFAULT_EPS) -> System:
 
     Notes
     -----
-    The new model is re-initialised through ``MechanicalModel.__init__`` with the smoothed
-    attachments, so parameter defaults, positivity rules and state names are derived exactly as
-    for a model built with those joints; it has its own symbolic caches.
+    The smoothed structure is built once per model structure (:meth:`MechanicalModel.with_joints`,
+    cached in the model's shared cache) and the result is a :meth:`with_params` copy of it, so
+    smoothing the same model again, at any eps, reuses its symbolic model and solver caches.
     """
     eps = check_eps(eps)
     if is_smoothed(model) and not is_nonsmooth(model):
         return model.with_params(eps=eps)
     if not is_nonsmooth(model):
         return model
-    from .mechanical import JointAttachment, MechanicalModel
+    from .mechanical import MechanicalModel
 
     if not isinstance(model, MechanicalModel):  # pragma: no cover - only mechanical models have joints
         raise ParameterError(f"cannot smooth {type(model).__name__}: not a MechanicalModel")
-    new_atts = [JointAttachment(att.joint.smoothed(eps), att.direction, att.name) if not att.joint.smooth else att
-                for att in model.attachments]
-    new = object.__new__(type(model))
-    new.__dict__.update({k: v for k, v in model.__dict__.items() if not k.startswith("_")})
-    if getattr(model, "joint", None) is not None and len(new_atts) == 1:  # BrakeModel keeps its joint as .joint
-        new.joint = new_atts[0].joint
-    new._attachments = lambda: new_atts
-    MechanicalModel.__init__(new, **model.params)
-    return new
+    cache = model._shared
+    if "smoothed" not in cache:
+        cache["smoothed"] = model.with_joints(lambda j: j if j.smooth else j.smoothed())
+    return cache["smoothed"].with_params(**model.params, eps=eps)
 
 
 def unsmoothed_params(model: System) -> dict[str, float]:
