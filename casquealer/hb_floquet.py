@@ -153,7 +153,11 @@ def hill_exponents(hb: HarmonicBalance, coeffs: np.ndarray, omega: float, model:
     """
     model = model or hb.model
     H = n_harmonics or max(hb.harmonics) + 4
-    full = HarmonicBalance(model, range(0, H + 1), constant=True, n_time=max(hb.n_time, 8 * H))
+    key = ("hill_hb", H, max(hb.n_time, 8 * H))  # the complete-set discretisation, once per structure
+    cache = model._shared
+    if key not in cache:
+        cache[key] = HarmonicBalance(model, range(0, H + 1), constant=True, n_time=key[2])
+    full = cache[key]
     c = _embed(hb, full, coeffs)
     D0, D1, D2 = (np.asarray(ca.densify(m)) for m in _hill_matrices(full, model)(c, omega, model.param_vector()))
     m = D0.shape[0]
@@ -223,8 +227,6 @@ def hb_floquet(hb: HarmonicBalance, coeffs: np.ndarray, omega: float, model: Mec
     """
     model = model or hb.model
     T = 2 * np.pi / omega
-    from .floquet import FloquetResult
-
     Phi = monodromy_along_hb_orbit(hb, coeffs, omega, model)
     res = FloquetResult.from_monodromy(Phi, "monodromy along the HB orbit")
     mono = res.multipliers
