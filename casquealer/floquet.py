@@ -146,10 +146,9 @@ class FloquetResult:
         tol = max(stability_tolerance(|mu_trivial - 1|), margin)."""
         mu = np.linalg.eigvals(M).astype(complex)
         mu = mu[np.lexsort((-mu.imag, -np.abs(mu)))]
-        k = int(np.argmin(np.abs(mu - 1.0)))
+        k, rest = split_trivial(mu)
         trivial = complex(mu[k])
         err = float(abs(trivial - 1.0))
-        rest = np.delete(mu, k)
         neutral = np.zeros(0, dtype=complex)
         if n_neutral:
             idx = np.sort(np.argsort(np.abs(rest - 1.0), kind="stable")[:int(n_neutral)])
@@ -394,9 +393,17 @@ class MultiplierCrossing:
         return f"{names[self.kind]}, {'leaving' if self.direction == 'out' else 'entering'} at {self.at:.4g}"
 
 
-def _nontrivial(mults: np.ndarray) -> np.ndarray:
+def split_trivial(mults: Sequence[complex]) -> tuple[int, np.ndarray]:
+    """(index of the trivial multiplier -- the one closest to 1 --, the other multipliers)."""
     mults = np.asarray(mults, complex).ravel()
-    return np.delete(mults, int(np.argmin(np.abs(mults - 1.0))))
+    k = int(np.argmin(np.abs(mults - 1.0)))
+    return k, np.delete(mults, k)
+
+
+def max_nontrivial_abs(mults: Sequence[complex]) -> float:
+    """Largest |mu| of the multipliers other than the trivial one (0 if there are none)."""
+    rest = split_trivial(mults)[1]
+    return float(np.max(np.abs(rest))) if len(rest) else 0.0
 
 
 def classify_multiplier_crossing(mults_before: Sequence[complex], mults_after: Sequence[complex],
@@ -417,8 +424,8 @@ def classify_multiplier_crossing(mults_before: Sequence[complex], mults_after: S
     """
     from scipy.optimize import linear_sum_assignment
 
-    a = _nontrivial(mults_before)
-    b = _nontrivial(mults_after)
+    a = split_trivial(mults_before)[1]
+    b = split_trivial(mults_after)[1]
     if len(a) != len(b):
         raise ParameterError(f"multiplier sets differ in size: {len(a) + 1} and {len(b) + 1}")
     n_out_a = int(np.count_nonzero(np.abs(a) > 1.0))

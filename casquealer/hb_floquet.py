@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .floquet import FloquetResult
+from .floquet import FloquetResult, max_nontrivial_abs
 from .hb import HarmonicBalance, _ParamView
 from .mechanical import MechanicalModel
 
@@ -43,42 +43,37 @@ class HBFloquet:
 
     Attributes
     ----------
-    monodromy : complex ndarray
-        Multipliers from the variational equations along the HB orbit (sorted by |.| desc).
+    result : FloquetResult
+        The multipliers from the variational equations along the HB orbit, with the stable /
+        unstable / marginal verdict (``trivial_error``, ``stable`` and ``monodromy`` -- the
+        multipliers, sorted by |.| desc -- read from it).
     hill : complex ndarray
         Multipliers exp(lambda T) from Hill's method (sorted by |.| desc).
-    trivial_error : float
-        |mu_trivial - 1| of the monodromy multipliers (HB truncation indicator).
-    stable : bool
-        From the monodromy multipliers (:class:`~casquealer.floquet.FloquetResult` rules: every
-        nontrivial |mu| < 1 - tol, tol = 10 |mu_trivial - 1| + 1e-9).
-    result : FloquetResult
-        The monodromy multipliers with the stable / unstable / marginal verdict.
     agree : bool
         The largest nontrivial |mu| of both methods agree within ``tol`` and give the same verdict.
     """
 
-    monodromy: np.ndarray
+    result: FloquetResult = field(repr=False)
     hill: np.ndarray
-    trivial_error: float
-    stable: bool
     agree: bool
-    result: FloquetResult | None = field(repr=False, default=None)
     info: dict = field(default_factory=dict)
 
     @property
+    def monodromy(self) -> np.ndarray:
+        return self.result.multipliers
+
+    @property
+    def trivial_error(self) -> float:
+        """|mu_trivial - 1| of the monodromy multipliers (HB truncation indicator)."""
+        return self.result.trivial_error
+
+    @property
+    def stable(self) -> bool:
+        return self.result.stable
+
+    @property
     def max_nontrivial_abs(self) -> float:
-        return _max_nontrivial(self.monodromy)
-
-
-def _trivial_index(mult: np.ndarray) -> int:
-    return int(np.argmin(np.abs(mult - 1.0)))
-
-
-def _max_nontrivial(mult: np.ndarray) -> float:
-    k = _trivial_index(mult)
-    rest = np.delete(mult, k)
-    return float(np.max(np.abs(rest))) if len(rest) else 0.0
+        return self.result.max_nontrivial_abs
 
 
 def _sorted(m: np.ndarray) -> np.ndarray:
@@ -229,10 +224,8 @@ def hb_floquet(hb: HarmonicBalance, coeffs: np.ndarray, omega: float, model: Mec
     T = 2 * np.pi / omega
     Phi = monodromy_along_hb_orbit(hb, coeffs, omega, model)
     res = FloquetResult.from_monodromy(Phi, "monodromy along the HB orbit")
-    mono = res.multipliers
     hill = _sorted(np.exp(hill_exponents(hb, coeffs, omega, model) * T))
-    triv = float(abs(mono[_trivial_index(mono)] - 1.0))
-    a_m, a_h = _max_nontrivial(mono), _max_nontrivial(hill)
+    a_m, a_h = res.max_nontrivial_abs, max_nontrivial_abs(hill)
     agree = abs(a_m - a_h) <= tol * max(1.0, a_m) and (a_h < 1.0) == (a_m < 1.0)
-    return HBFloquet(mono, hill, triv, res.stable, bool(agree), res,
+    return HBFloquet(res, hill, bool(agree),
                      {"max_nontrivial_monodromy": a_m, "max_nontrivial_hill": a_h, "uncertain": res.marginal})

@@ -863,11 +863,9 @@ def hill_max_nontrivial(branch: Branch) -> np.ndarray | None:
     if not hill:
         return None
     H = np.asarray(hill["re"], float) + 1j * np.asarray(hill["im"], float)
-    out = np.full(len(H), np.nan)
-    for i, row in enumerate(H):
-        if np.all(np.isfinite(row)) and len(row) > 1:
-            out[i] = np.max(np.abs(np.delete(row, int(np.argmin(np.abs(row - 1.0))))))
-    return out
+    from .floquet import max_nontrivial_abs
+
+    return np.array([max_nontrivial_abs(row) if np.all(np.isfinite(row)) and len(row) > 1 else np.nan for row in H])
 
 
 def _notes(branch: Branch) -> dict[int, list[str]]:
