@@ -79,14 +79,13 @@ def _test_functions(M: np.ndarray, f0: np.ndarray) -> dict:
 class _Segment:
     """Orbits on the branch segment between two stored points, by a hyperplane-constrained corrector."""
 
-    def __init__(self, problem, model, col, xa, xb, data, weights, tol):
-        self.problem, self.model, self.col = problem, model, col
+    def __init__(self, problem, col, xa, xb, data, weights, tol):
+        self.problem, self.col = problem, col
         self.xa, self.data, self.w = xa, data, weights
         d = xb - xa
         self.length = float(np.sqrt(np.dot(d * weights, d)))
         self.d = d / self.length
         self.opt = ContinuationOptions(newton_tol=tol)
-        self.last = xa
 
     def point(self, s: float) -> np.ndarray:
         c = self.d * self.w
@@ -95,16 +94,14 @@ class _Segment:
         st.pop("_jacobian", None)
         if not st["converged"]:
             raise CasquealerError(f"locating a bifurcation: corrector failed at s = {s:.3g} (|F| = {st['residual']:.2e})")
-        self.last = x
         return x
 
     def monodromy(self, x):
-        _, J = self.problem.evaluate(x, self.data)
-        M = self.problem.monodromy(J)
+        """(monodromy matrix, f(y(0))) of the orbit x."""
+        M = self.problem.monodromy_at(x, self.data)
         sysx = self.col.system_at(x)
         y0 = self.col.unpack(x)[0][0, 0]
-        f0 = np.asarray(sysx.rhs(y0, sysx.param_vector())).ravel()
-        return M, f0, J
+        return M, np.asarray(sysx.rhs(y0, sysx.param_vector())).ravel()
 
 
 def locate_stability_changes(branch: Branch, model, tol: float = 1e-10, max_bisections: int = 40) -> list:
@@ -127,7 +124,7 @@ def locate_stability_changes(branch: Branch, model, tol: float = 1e-10, max_bise
             continue
         # the segment between the two points on point i's mesh (re-meshed branches: point j re-expressed on it)
         col = branch_collocation(branch, model, i)
-        base, problem = col.system, col.problem()
+        problem = col.problem()
         w = col.weights(1.0)
         w[-1] = (10.0 / max(np.ptp(branch.param), 1e-12)) ** 2
         xa, xb = branch.x[i], branch.x[j]
@@ -135,29 +132,25 @@ def locate_stability_changes(branch: Branch, model, tol: float = 1e-10, max_bise
             xb = col.pack(branch_orbit(branch, model, j))
             xb[-1] = branch.param[j]
         data = col.data_value(xa)
-        seg = _Segment(problem, base, col, xa, xb, data, w, tol)
-        Ma, fa, _ = seg.monodromy(xa)
-        Mb, fb, _ = seg.monodromy(xb)
-        ta, tb = _test_functions(Ma, fa), _test_functions(Mb, fb)
+        seg = _Segment(problem, col, xa, xb, data, w, tol)
+        ta, tb = _test_functions(*seg.monodromy(xa)), _test_functions(*seg.monodromy(xb))
         kind = next((k for k in ("+1", "-1", "complex") if np.sign(ta[k]) != np.sign(tb[k])), None)
         if kind is None:
             out.append(StabilityChange("unclassified", float(0.5 * (xa[-1] + xb[-1])), (i, j), xa))
             continue
         lo, hi, g_lo = 0.0, seg.length, ta[kind]
-        x_mid = xa
+        x_mid, tf = xa, ta
         for _ in range(max_bisections):
             s = 0.5 * (lo + hi)
             x_mid = seg.point(s)
-            M, f0, J = seg.monodromy(x_mid)
-            g = _test_functions(M, f0)[kind]
+            tf = _test_functions(*seg.monodromy(x_mid))
+            g = tf[kind]
             if np.sign(g) == np.sign(g_lo):
                 lo, g_lo = s, g
             else:
                 hi = s
             if hi - lo < 1e-10 * seg.length:
                 break
-        M, f0, J = seg.monodromy(x_mid)
-        tf = _test_functions(M, f0)
         tp = float(abs(seg.d[-1]))  # parameter component of the (unit, weighted) secant
         # the engine locates every turning point of the parameter; a +1 crossing elsewhere is a
         # branch point (the tangent there is not unique, so its parameter component decides nothing)
@@ -227,20 +220,14 @@ def confirm_by_simulation(branch: Branch, model, change: StabilityChange, period
 
 def branch_monodromy(col, x: np.ndarray) -> np.ndarray:
     """Monodromy matrix of the collocation orbit x (condensation of its Jacobian)."""
-    problem = col.problem()
-    _, J = problem.evaluate(x, col.data_value(x))
-    return problem.monodromy(J)
+    return col.problem().monodromy_at(x, col.data_value(x))
 
 
 def _secondary_stability(br: Branch, problem, datas) -> Branch:
     """Floquet multipliers (condensation) on every point of a switched branch."""
-    from .periodic import _attach_stability
+    from .periodic import collocation_stability
 
-    results = []
-    for x, d in zip(br.x, datas):
-        _, Jx = problem.evaluate(x, d)
-        results.append(FloquetResult.from_monodromy(problem.monodromy(Jx), "condensation"))
-    return _attach_stability(br, results, {"stability_method": "Floquet multipliers: condensation"})
+    return collocation_stability(br, problem, datas, "Floquet multipliers: condensation")
 
 
 def _doubled_guess(col, x_pd: np.ndarray, h: float):
@@ -308,8 +295,7 @@ def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max)
     nY = col2.n_y
 
     def measure(x):
-        _, Y = col2.orbit(x).sample(1024)
-        return signal_measures(Y[:, :ndof], None)
+        return signal_measures(col2.samples(x, 1024)[:, :ndof], None)
 
     meta = {"options": dict(opts, ntst=2 * opts["ntst"]), "origin": {"period_doubling": change.value, "h": h}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,
@@ -386,8 +372,7 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
     nY = col.n_y
 
     def measure(x):
-        _, Y = col.orbit(x).sample(512)
-        return signal_measures(Y[:, :ndof], a_joint)
+        return signal_measures(col.samples(x, 512)[:, :ndof], a_joint)
 
     meta = {"options": opts, "origin": {"branch_point": change.value, "h": h, "singular_values": sv[-3:].tolist()}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,

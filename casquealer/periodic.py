@@ -677,7 +677,6 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
         The start or the eps homotopy does not converge.
     """
     from .collocation import Collocation, adapt_mesh, periodic_orbit
-    from .floquet import FloquetResult
     from .simulate import orbit_from_samples
     from .remeshing import collocation_invariant, leading_state, point_discretisations, run_remeshed
     from .smoothing import DEFAULT_EPS, EPS_START, epsilon_homotopy, is_nonsmooth, is_smoothed, smoothed
@@ -820,15 +819,21 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
     br = _assemble("collocation", param, base, X, stats, datas, special, stop, closed, measure,
                    lambda x: 2 * np.pi / x[nY], meta, from_hopf, start, returned, col_equilibrium)
     if stability:
-        t1 = time.perf_counter()
-        results = []
-        for i, (x, d) in enumerate(zip(br.x, datas)):
-            if _on_equilibrium(br, i):
-                results.append(None)
-                continue
-            results.append(FloquetResult.from_monodromy(problem.monodromy_at(x, d), "condensation"))
         how = "Floquet multipliers: monodromy of the collocation equations by condensation"
         if smoothing_meta is not None:
             how += f" (smoothed joint, eps = {smoothing_meta['eps']:g})"
-        _attach_stability(br, results, {"stability_method": how, "floquet_time": time.perf_counter() - t1})
+        collocation_stability(br, problem, datas, how)
     return br
+
+
+def collocation_stability(branch: Branch, problem, datas, how: str) -> Branch:
+    """Floquet multipliers at every point of a collocation branch (in place): the monodromy of
+    the collocation equations by condensation, free where the point's tangent solve made it
+    (:meth:`~casquealer.collocation.CollocationProblem.monodromy_at`); none at a Hopf end point."""
+    from .floquet import FloquetResult
+
+    t1 = time.perf_counter()
+    results = [None if _on_equilibrium(branch, i) else
+               FloquetResult.from_monodromy(problem.monodromy_at(x, d), "condensation")
+               for i, (x, d) in enumerate(zip(branch.x, datas))]
+    return _attach_stability(branch, results, {"stability_method": how, "floquet_time": time.perf_counter() - t1})
