@@ -606,7 +606,7 @@ def fold_setup(model: System, branch: Branch, param2: str | Sequence[str], param
     if method == "hb-jenkins-exact":
         from .jenkins_hb import ExactJenkinsHB
 
-        hb = ExactJenkinsHB(base, opts["harmonics"], opts["constant"], phase_dof=opts["phase_dof"])
+        hb = ExactJenkinsHB.from_options(base, opts)
         return hb_fold_setup(hb, base, branch.param_name, param2, param_weight)
     if method == "collocation":
         from .periodic import branch_collocation

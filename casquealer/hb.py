@@ -251,19 +251,35 @@ class HarmonicBalance:
         ``param`` is ignored), reference coefficients (``phase="integral"`` only)];
         residual = [balance; phase condition] (n_x + 1 equations).
         """
-        key = ("hb_residual", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, self.forces, param)
+        key = ("hb_residual",) + self._structure_key() + (param,)
         cache = self.model._shared
         if key not in cache:
             idx = self.model.param_index(param)
             L = self.layout
             n_p = len(self.model.param_names)
-            x = ca.SX.sym("x", L.n_x + 2)
+            x = ca.SX.sym("x", L.n_x + self.n_extra + 2)
             d = ca.SX.sym("d", n_p + (L.n_x if self.phase == "integral" else 0))
             p = ca.SX(d[:n_p])
-            p[idx] = x[L.n_x + 1]
+            p[idx] = x[-1]
             X = ca.reshape(x[: L.n_x], L.n_dof, L.n_coef).T
-            cache[key] = (x, d, ca.vertcat(self.balance(X, x[L.n_x], p), self.phase_condition(x, d[n_p:])))
+            forces, extra = self._closure(x, X, p)
+            balance = self.balance(X, x[L.n_x + self.n_extra], p, joint_forces=forces)
+            cache[key] = (x, d, ca.vertcat(balance, *extra, self.phase_condition(x, d[n_p:])))
         return cache[key]
+
+    #: unknowns between the coefficients and omega (a closure's own unknowns, e.g. switching angles)
+    n_extra = 0
+    #: scale the corrector tolerance by the coefficients' size (CasadiResidual.orbit_size)
+    relative_tolerance = True
+
+    def _structure_key(self) -> tuple:
+        """What the symbolic residual depends on besides the model structure and the parameter."""
+        return (type(self).__name__, self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, self.forces)
+
+    def _closure(self, x: ca.SX, X: ca.SX, p: ca.SX) -> tuple:
+        """(joint force coefficients or None for :meth:`joint_force_coefficients`, further equations
+        on the extra unknowns) of the residual; subclasses with another closure override it."""
+        return None, []
 
     def phase_condition(self, x: ca.SX, x_ref: ca.SX) -> ca.SX:
         """The phase condition on the coefficients x[:n_x]: orthogonal to the time shift of the
@@ -303,11 +319,12 @@ class HarmonicBalance:
         built once per model structure, HB settings and parameter (cached on the model)."""
         from .continuation import CasadiResidual
 
-        key = ("hb_problem", self.harmonics, self.constant, self.n_time, self.phase_dof, self.phase, self.forces, param)
+        key = ("hb_problem",) + self._structure_key() + (param,)
         cache = self.model._shared
         if key not in cache:
             x, d, r = self.residual_function(param)
-            cache[key] = CasadiResidual(x, r, d, sparse=False, orbit_size=self.n_coef_total)
+            cache[key] = CasadiResidual(x, r, d, sparse=False,
+                                        orbit_size=self.n_coef_total if self.relative_tolerance else 0)
         return cache[key]
 
     def balance_function(self) -> ca.Function:

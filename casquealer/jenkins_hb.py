@@ -47,7 +47,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .branch import Branch
-from .continuation import CasadiResidual, ContinuationOptions, continue_curve
+from .continuation import ContinuationOptions
 from .errors import CasquealerError, ParameterError
 from .hb import HarmonicBalance
 from .joints import ElastoSlipJoint
@@ -153,6 +153,8 @@ class ExactJenkinsHB(HarmonicBalance):
     """
 
     n_angles = 4
+    n_extra = n_angles
+    relative_tolerance = False  # as this closure was written: |F| <= tol absolute
 
     def __init__(self, model: MechanicalModel, harmonics: Sequence[int] = (1,), constant: bool | None = None,
                  phase_dof: str | int = 0, phase: str = "integral"):
@@ -254,43 +256,23 @@ class ExactJenkinsHB(HarmonicBalance):
         return None
 
     # -- symbolic residual ------------------------------------------------------------------------
-    def residual_function(self, param: str):
-        """Symbols ``(x, data, residual)`` of the continuation problem in ``param``:
-        x = [coefficients, theta1..4, omega, param]; data as in
-        :meth:`HarmonicBalance.residual_function`; residual = [balance (exact joint force),
-        angle equations, phase condition]."""
-        key = ("hb_exact_jenkins", self.harmonics, self.constant, self.phase_dof, self.phase, param)
-        cache = self.model._shared
-        if key not in cache:
-            model = self.model
-            idx = model.param_index(param)
-            L = self.layout
-            n_p = len(model.param_names)
-            na = self.n_angles
-            x = ca.SX.sym("x", L.n_x + na + 2)
-            d = ca.SX.sym("d", n_p + (L.n_x if self.phase == "integral" else 0))
-            p = ca.SX(d[:n_p])
-            p[idx] = x[-1]
-            X = ca.reshape(x[: L.n_x], L.n_dof, L.n_coef).T
-            th = x[L.n_x:L.n_x + na]
-            omega = x[L.n_x + na]
-            a = model.matrices(p)[4][:, 0]
-            uc = ca.mtimes(X, a)
-            kt, FR = p[model.param_index("kt")], p[model.param_index("FR")]
-            Fc, eqs = exact_force_coefficients(self.terms, [uc[j] for j in range(L.n_coef)],
-                                               [th[k] for k in range(na)], kt, FR)
-            balance = self.balance(X, omega, p, joint_forces=ca.vertcat(*Fc))
-            phase = self.phase_condition(x, d[n_p:])
-            cache[key] = (x, d, ca.vertcat(balance, ca.vertcat(*eqs), phase))
-        return cache[key]
+    def _closure(self, x, X, p):
+        """The exact joint force coefficients of the single loop and the equations of the switching
+        angles x[n_x:n_x + 4] (the residual is [balance, angle equations, phase condition])."""
+        model, L = self.model, self.layout
+        a = model.matrices(p)[4][:, 0]
+        uc = ca.mtimes(X, a)
+        th = x[L.n_x:L.n_x + self.n_angles]
+        kt, FR = p[model.param_index("kt")], p[model.param_index("FR")]
+        Fc, eqs = exact_force_coefficients(self.terms, [uc[j] for j in range(L.n_coef)],
+                                           [th[k] for k in range(self.n_angles)], kt, FR)
+        return ca.vertcat(*Fc), eqs
 
-    def continuation_problem(self, param: str) -> CasadiResidual:
-        key = ("hb_exact_jenkins_problem", self.harmonics, self.constant, self.phase_dof, self.phase, param)
-        cache = self.model._shared
-        if key not in cache:
-            x, d, r = self.residual_function(param)
-            cache[key] = CasadiResidual(x, r, d, sparse=False)
-        return cache[key]
+    @classmethod
+    def from_options(cls, model: MechanicalModel, opts: dict) -> "ExactJenkinsHB":
+        """The closure :meth:`describe` described (``branch.meta["options"]`` of an exact branch)."""
+        return cls(model, opts["harmonics"], opts["constant"], phase_dof=opts["phase_dof"],
+                   phase=opts.get("phase", "integral"))
 
     def describe(self) -> dict:
         return dict(super().describe(), closure="jenkins-exact (event-located single loop)", n_time=None)
@@ -325,7 +307,7 @@ def continue_hb_exact(model: MechanicalModel, param: str, start: Branch | np.nda
         stops where the joint stops slipping (the top of the linear segment over a Hopf point:
         ``stop_reason`` says "slip onset").
     """
-    from .periodic import _check_bounds, _merge, _param_weight, signal_measures
+    from .periodic import N_MEASURE, _assemble, _check_bounds, _merge, _param_weight, _run, signal_measures
 
     bounds = _check_bounds(param, bounds)
     if isinstance(start, Branch):
@@ -373,41 +355,24 @@ def continue_hb_exact(model: MechanicalModel, param: str, start: Branch | np.nda
 
     opt = ContinuationOptions(ds=ds, ds_max=ds_max, ds_min=1e-8, max_steps=max_steps, bounds=bounds, newton_tol=tol,
                               progress=progress, label=f"exact HB {list(hb.harmonics)} in {param}", close_tol=1e-4)
-    t0 = time.perf_counter()
-    runs = []
     reason = hb.admissible(x_src)
     if reason:
         raise CasquealerError(f"the start is outside the exact closure: {reason}")
-    for d in ((+1, -1) if direction == "both" else (direction,)):
-        runs.append(continue_curve(problem, x_src, n - 1, direction=d, options=opt, weights=weights,
-                                   data=hb.data_value(pv, x_src), update_data=lambda x: hb.data_value(pv, x),
-                                   monitor=monitor_factory(), accept=accept))
-        if runs[-1].closed:
-            break
+    t0 = time.perf_counter()
+    runs = _run(problem, x_src, n - 1, opt, weights, hb.data_value(pv, x_src), lambda x: hb.data_value(pv, x),
+                monitor_factory, None, None, False, direction, accept)
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     a_joint = base.numeric_matrices()["a"][:, 0]
-    dofs = list(base.dof_names)
-    amps = {"first": {d: np.empty(len(X)) for d in dofs}, "peak": {d: np.empty(len(X)) for d in dofs}}
-    strain = np.empty(len(X))
-    for i, x in enumerate(X):
-        _, q = hb.time_samples(x, 512)
-        f, pk, strain[i] = signal_measures(q, a_joint)
-        for j, d in enumerate(dofs):
-            amps["first"][d][i], amps["peak"][d][i] = f[j], pk[j]
-    for s in special:
-        _, q = hb.time_samples(s.x, 512)
-        f, pk, _ = signal_measures(q, a_joint)
-        s.info["amplitudes"] = {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}
-    meta = {"method": "hb-jenkins-exact", "model": base.describe(), "model_class": type(base).__name__,
-            "joints": [j.describe() for j in base.joints], "params": base.params, "stop_reason": stop,
-            "closed": closed, "options": hb.describe(), "continuation_time": elapsed,
+
+    def measure(x):
+        return signal_measures(hb.time_samples(x, N_MEASURE)[1], a_joint)
+
+    meta = {"options": hb.describe(), "continuation_time": elapsed,
             "x_layout": f"HB coefficients ({hb.layout.n_coef} x {hb.layout.n_dof}), switching angles (4), omega, "
                         f"{param}"}
-    clean = [{k: v for k, v in s.items() if k not in ("residual_history", "_jacobian")} for s in stats]
-    br = Branch(param, X[:, -1].copy(), X[:, -2].copy(), X, amps, strain, clean, special, meta)
-    br._datas = datas
-    return br
+    return _assemble("hb-jenkins-exact", param, base, X, stats, datas, special, stop, closed, measure,
+                     lambda x: x[-2], meta, False, None, (False, False), None)
 
 
 def onset_slope(model: MechanicalModel, param: str, hopf) -> float:

@@ -132,7 +132,7 @@ def _weighted_invariant(hb: HarmonicBalance, x: np.ndarray, weights: np.ndarray)
     return v
 
 
-def _run(problem, x0, n_x, param_index, opt, weights, data, update_data, monitor, start_row, start_check,
+def _run(problem, x0, param_index, opt, weights, data, update_data, monitor, start_row, start_check,
          from_hopf, direction, accept=None, invariant=None):
     """One continuation from a Hopf point (amplitude-fixed start, growing), or one/two from an orbit."""
     if direction not in (+1, -1, "both"):
@@ -245,18 +245,19 @@ def _assemble(method: str, param: str, base: System, X, stats, datas, special, s
     # a "fold" at zero amplitude next to a Hopf point is the vertex of the branch's parabola
     # p - p_H ~ c eps^2 there, i.e. the Hopf point itself: not a fold of periodic orbits
     hopf_values = [s.value for s in special if s.kind == "hopf"]
-    amp_max = max((float(np.max(np.abs(measure(x)[0]))) for x in X[:: max(1, len(X) // 20)]), default=1.0)
-
-    def at_hopf(s):
-        return s.kind == "fold" and any(abs(s.value - v) < 1e-6 * max(1.0, abs(v)) for v in hopf_values) and \
-            float(np.max(np.abs(measure(s.x)[0]))) < 1e-2 * amp_max
-
-    special = [s for s in special if not at_hopf(s)]
+    first = np.column_stack([amps["first"][d] for d in dofs])
+    amp_max = float(np.max(np.abs(first[:: max(1, len(X) // 20)]))) if len(X) else 1.0
+    kept = []
     for s in special:
         f, pk, _ = measure(s.x)
+        if s.kind == "fold" and any(abs(s.value - v) < 1e-6 * max(1.0, abs(v)) for v in hopf_values) and \
+                float(np.max(np.abs(f))) < 1e-2 * amp_max:
+            continue
         s.info["amplitudes"] = {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}
         if s.kind == "hopf":
             s.info["amplitudes"] = {k: {d: 0.0 for d in dofs} for k in ("first", "peak")}
+        kept.append(s)
+    special = kept
     meta = {"method": method, "model": base.describe(), "model_class": type(base).__name__,
             "joints": [j.describe() for j in getattr(base, "joints", [])], "params": base.params,
             "stop_reason": stop, "closed": closed, "ends_on_equilibrium": [bool(r) for r in returned]}
@@ -493,7 +494,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
                               method=method, solver=solver, progress=progress, label=f"HB {list(hb.harmonics)} in {param}",
                               close_tol=1e-4)
     t0 = time.perf_counter()
-    runs = _run(problem, x0, n_x, n_x - 1, opt, weights, hb.data_value(pv, x0), lambda x: hb.data_value(pv, x),
+    runs = _run(problem, x0, n_x - 1, opt, weights, hb.data_value(pv, x0), lambda x: hb.data_value(pv, x),
                 monitor_factory, start_row, start_check, from_hopf, direction,
                 _mirror_guard(base, param, lambda x: x[:-2], np.ones(n_x - 2)),
                 lambda x: _weighted_invariant(hb, x, weights))
@@ -777,7 +778,7 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
         runs = run_remeshed(problem, col, x0, col.data_value(orbit0), opt, weights[-1], direction, start_check,
                              monitor_factory)
     else:
-        runs = _run(problem, x0, n_x, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
+        runs = _run(problem, x0, col.param_index, opt, weights, col.data_value(orbit0), col.update_data,
                     monitor_factory, start_row if from_hopf else None, start_check, from_hopf, direction,
                     _mirror_guard(base, param, deviation, weights[:nY]), invariant)
     elapsed = time.perf_counter() - t0
