@@ -26,12 +26,14 @@ The numeric :func:`casquealer.jenkins.describing_function` documents the derivat
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
 from .errors import ParameterError
 from .joints import CoulombSlider, ElastoSlipJoint, Joint, PolynomialJoint
 
-__all__ = ["describing_gains", "has_describing_function"]
+__all__ = ["describing_gains", "has_describing_function", "slip_gains"]
 
 
 def has_describing_function(joint: Joint) -> bool:
@@ -43,6 +45,17 @@ def has_describing_function(joint: Joint) -> bool:
 
 def _g(x):
     return x - ca.sin(x)
+
+
+def slip_gains(law: str, r, A, kt, FR, asin=ca.asin, sqrt=ca.sqrt, g=_g):
+    """(k_eq, k_diss) of a slipping elasto-slip joint, r = FR / (kt A) in (0, 1] (module doc):
+    the one closed form for CasADi (defaults) and numpy (``asin=np.arcsin, sqrt=np.sqrt`` and a
+    cancellation-free ``g``, as :func:`casquealer.jenkins.describing_function` passes)."""
+    if law == "hysteretic":
+        k_eq = kt / (2.0 * math.pi) * g(4.0 * asin(sqrt(r)))
+    else:
+        k_eq = kt / math.pi * g(2.0 * asin(r))
+    return k_eq, 4.0 * FR / (math.pi * A) * (1.0 - r)
 
 
 def describing_gains(joint: Joint, A: ca.SX, omega: ca.SX, p) -> tuple[ca.SX, ca.SX]:
@@ -60,11 +73,5 @@ def describing_gains(joint: Joint, A: ca.SX, omega: ca.SX, p) -> tuple[ca.SX, ca
     a_lim = FR / kt
     slip = A > a_lim * (1.0 + 1e-12)  # at the slip amplitude itself the derivative is one-sided
     As = ca.if_else(slip, A, 2.0 * a_lim)  # a safe value where the joint sticks
-    r = a_lim / As
-    if joint.law == "hysteretic":
-        k_slip = kt / (2.0 * ca.pi) * _g(4.0 * ca.asin(ca.sqrt(r)))
-    else:
-        k_slip = kt / ca.pi * _g(2.0 * ca.asin(r))
-    k_eq = ca.if_else(slip, k_slip, kt)
-    k_diss = ca.if_else(slip, 4.0 * FR / (ca.pi * As) * (1.0 - r), 0.0)
-    return k_eq, k_diss
+    k_slip, d_slip = slip_gains(joint.law, a_lim / As, As, kt, FR)
+    return ca.if_else(slip, k_slip, kt), ca.if_else(slip, d_slip, 0.0)

@@ -78,7 +78,8 @@ import scipy.linalg
 
 from .errors import ConvergenceError, ParameterError
 from .floquet import FloquetResult
-from .joints import ElastoSlipJoint
+from .describing import slip_gains
+from .joints import ElastoSlipJoint, jenkins_march
 
 __all__ = [
     "DescribingFunction",
@@ -210,13 +211,8 @@ def describing_function(amplitude, kt: float, FR: float, law: str = "hysteretic"
     r = a_lim / As  # FR / (kt A) in (0, 1)
     # cancellation-free forms: theta* = 2 arcsin(sqrt r), pi - 2 theta0 = 2 arcsin r, and
     # theta - sin(2 theta)/2 = g(2 theta)/2, pi - 2 theta0 - sin(2 theta0) = g(2 arcsin r), g(x) = x - sin x
-    if law == "hysteretic":
-        th = 2.0 * np.arcsin(np.sqrt(np.clip(r, 0.0, 1.0)))
-        re = kt * As / (2.0 * np.pi) * _x_minus_sin(2.0 * th)
-    else:
-        re = kt * As / np.pi * _x_minus_sin(2.0 * np.arcsin(np.clip(r, 0.0, 1.0)))
-    im = 4.0 * FR / np.pi * (1.0 - r)
-    F1 = np.where(slip, re + 1j * im, kt * A + 0j)
+    k_slip, d_slip = slip_gains(law, np.clip(r, 0.0, 1.0), As, kt, FR, np.arcsin, np.sqrt, _x_minus_sin)
+    F1 = np.where(slip, As * (k_slip + 1j * d_slip), kt * A + 0j)
     with np.errstate(invalid="ignore", divide="ignore"):
         k_eq = np.where(A > 0, F1.real / np.where(A > 0, A, 1.0), kt)
         k_diss = np.where(A > 0, F1.imag / np.where(A > 0, A, 1.0), 0.0)
@@ -254,18 +250,24 @@ def jenkins_force_samples(u, kt: float, FR: float, w0: float = 0.0, periods: int
     """
     kt, FR = _check_joint_params(kt, FR)
     u = np.asarray(u, dtype=float).ravel()
-    w = float(w0)
-    F = np.empty_like(u)
-    for _ in range(max(1, int(periods))):
-        for i, ui in enumerate(u):
-            Fi = kt * (ui - w)
-            if Fi > FR:
-                Fi = FR
-            elif Fi < -FR:
-                Fi = -FR
-            w = ui - Fi / kt
-            F[i] = Fi
-    return F
+    return np.array(jenkins_march(u.tolist(), kt, FR, float(w0), periods, lambda f: min(max(f, -FR), FR)), float)
+
+
+def slider_positions(model, q: np.ndarray) -> np.ndarray:
+    """Slider positions w of the model's hysteretic joints along displacement samples q (one
+    period, shape (N, n_dof)): w = u - F / kt with F the element's periodic steady state marched
+    along u = a . q (:func:`jenkins_force_samples`). Shape (N, n_internal)."""
+    a = model.numeric_matrices()["a"]
+    cols = []
+    for j, joint in enumerate(model.joints):
+        if joint.n_internal == 0:
+            continue
+        if getattr(joint, "law", None) not in ("hysteretic", "smoothed"):  # pragma: no cover - no other joints
+            raise ParameterError(f"cannot reconstruct the internal state of {joint.describe()}")
+        u = q @ a[:, j]
+        kt, FR = model.param("kt"), model.param("FR")
+        cols.append(u - jenkins_force_samples(u, kt, FR) / kt)
+    return np.column_stack(cols) if cols else np.zeros((len(q), 0))
 
 
 def memoryless_force_samples(u, ud, kt: float, FR: float) -> np.ndarray:

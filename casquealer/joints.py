@@ -14,7 +14,7 @@ import casadi as ca
 
 from .errors import ParameterError
 
-__all__ = ["Joint", "PolynomialJoint", "ElastoSlipJoint", "CoulombSlider", "DEFAULT_EPS", "check_eps"]
+__all__ = ["Joint", "PolynomialJoint", "ElastoSlipJoint", "CoulombSlider", "jenkins_march", "DEFAULT_EPS", "check_eps"]
 
 #: default sharpness parameter of the smoothed elasto-slip law, chosen from the convergence table
 #: of benchmarks/bench_smoothing_convergence.py: at eps = 1e-2 the kt = 60 isola's folds are within 5e-5 of the
@@ -215,16 +215,9 @@ class ElastoSlipJoint(Joint):
             raise ParameterError("harmonic balance of the smoothed elasto-slip law is not provided: the AFT of the "
                                  "hysteretic law is exact, use ElastoSlipJoint('hysteretic') for HB")
         kt, FR = p["kt"], p["FR"]
-        n = U.shape[0]
-        w = ca.SX(0.0)
-        out = []
-        for sweep_ in range(2):
-            for i in range(n):
-                F = ca.fmin(ca.fmax(kt * (U[i] - w), -FR), FR)
-                w = U[i] - F / kt
-                if sweep_ == 1:
-                    out.append(F)
-        return ca.vertcat(*out)
+        F = jenkins_march([U[i] for i in range(U.shape[0])], kt, FR, ca.SX(0.0), 2,
+                          lambda f: ca.fmin(ca.fmax(f, -FR), FR))
+        return ca.vertcat(*F)
 
     def linear_stiffness(self, p):
         return p["kt"]
@@ -234,6 +227,22 @@ class ElastoSlipJoint(Joint):
 
     def describe(self) -> str:
         return f"ElastoSlipJoint(law={self.law!r})"  # eps, for the smoothed law, is a model parameter
+
+
+def jenkins_march(u, kt, FR, w0, periods: int, clip) -> list:
+    """Return mapping of the Jenkins element along the deflection samples ``u`` of one period:
+    per sample the elastic predictor F = kt (u_i - w), the corrector F <- clip(F) to [-FR, FR],
+    the slider w = u_i - F / kt; ``periods`` passes from w = w0, the forces of the last returned
+    (the loop has settled after one period of loading). Symbolic (CasADi, ``clip`` with
+    fmin/fmax) for the AFT, numeric for :func:`casquealer.jenkins.jenkins_force_samples`."""
+    w, F = w0, []
+    for _ in range(max(1, int(periods))):
+        F = []
+        for ui in u:
+            f = clip(kt * (ui - w))
+            w = ui - f / kt
+            F.append(f)
+    return F
 
 
 class CoulombSlider(Joint):

@@ -560,19 +560,11 @@ def hb_branch_stability(branch: Branch, model: MechanicalModel, hb: HarmonicBala
 def hb_orbit_state(hb: HarmonicBalance, model: MechanicalModel, x: np.ndarray) -> np.ndarray:
     """State [q, q', w] at t = 0 of an HB orbit of a model with hysteretic joints: the slider
     positions from marching the joint over the HB deflection (as the AFT does)."""
-    from .jenkins import jenkins_force_samples
+    from .jenkins import slider_positions
 
-    n = model.n_dof
     _, q = hb.time_samples(x, 2048)
     qd = hb.velocity_samples(x, x[-2], 2048)
-    a = model.numeric_matrices()["a"]
-    w = []
-    for j, att in enumerate(model.attachments):
-        u = q @ a[:, j]
-        kt, FR = model.param("kt"), model.param("FR")
-        F = jenkins_force_samples(u, kt, FR)
-        w.append(u[0] - F[0] / kt)
-    return np.concatenate([q[0], qd[0], w])[: model.n_states] if n else np.zeros(model.n_states)
+    return np.concatenate([q[0], qd[0], slider_positions(model, q)[0]])
 
 
 def _hb_branch_stability_nonsmooth(branch: Branch, model: MechanicalModel, hb: HarmonicBalance, t0: float) -> Branch:

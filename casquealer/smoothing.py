@@ -134,27 +134,16 @@ def with_slider_states(model: System, orbit: PeriodicOrbit, n: int = 2048) -> Pe
     (:func:`casquealer.jenkins.jenkins_force_samples`), and w = u - F / kt. Orbits whose w
     columns are not identically zero are returned unchanged.
     """
-    from .jenkins import jenkins_force_samples
+    from .jenkins import slider_positions
 
-    joints = list(getattr(model, "joints", []))
     n_dof = getattr(model, "n_dof", None)
-    if not joints or n_dof is None or model.n_internal == 0 or orbit.n_states != model.n_states:
+    if not getattr(model, "joints", None) or n_dof is None or model.n_internal == 0 or orbit.n_states != model.n_states:
         return orbit
     _, Y = orbit.sample(n)
     if np.any(Y[:, 2 * n_dof:] != 0.0):
         return orbit
-    a = model.numeric_matrices()["a"]
     Y = Y.copy()
-    k = 2 * n_dof
-    for j, joint in enumerate(joints):
-        if joint.n_internal == 0:
-            continue
-        if getattr(joint, "law", None) not in ("hysteretic", "smoothed"):  # pragma: no cover - no other joints
-            raise ParameterError(f"cannot reconstruct the internal state of {joint.describe()}")
-        u = Y[:, :n_dof] @ a[:, j]
-        kt, FR = model.param("kt"), model.param("FR")
-        Y[:, k] = u - jenkins_force_samples(u, kt, FR) / kt
-        k += 1
+    Y[:, 2 * n_dof:] = slider_positions(model, Y[:, :n_dof])
     tau = np.r_[np.arange(n) / n, 1.0]
     info = dict(orbit.info, slider_reconstructed=True)
     return PeriodicOrbit(orbit.system, tau, np.vstack([Y, Y[:1]]), orbit.period, orbit.method, info)
