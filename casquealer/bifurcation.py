@@ -62,14 +62,15 @@ class StabilityChange:
                 "confirmation": self.confirmation}
 
 
-def _trivial_index(M: np.ndarray, f0: np.ndarray, mu: np.ndarray, V: np.ndarray) -> int:
+def _trivial_index(f0: np.ndarray, V: np.ndarray) -> int:
+    """The eigenvector (column of V) most nearly parallel to the flow f0: the trivial multiplier's."""
     cos = np.abs(V.conj().T @ f0) / (np.linalg.norm(V, axis=0) * max(np.linalg.norm(f0), 1e-300))
     return int(np.argmax(cos))
 
 
 def _test_functions(M: np.ndarray, f0: np.ndarray) -> dict:
     mu, V = np.linalg.eig(M)
-    k = _trivial_index(M, f0, mu, V)
+    k = _trivial_index(f0, V)
     rest = np.delete(mu, k)
     cplx = rest[np.abs(rest.imag) > 1e-8]
     return {"+1": float(np.real(np.prod(rest - 1.0))), "-1": float(np.real(np.prod(rest + 1.0))),
@@ -193,7 +194,7 @@ def confirm_by_simulation(branch: Branch, model, change: StabilityChange, period
         sysx = orbit.system
         y0 = orbit(0.0)
         f0 = np.asarray(sysx.rhs(y0, sysx.param_vector())).ravel()
-        k_triv = _trivial_index(fr.monodromy, f0, mu, V)
+        k_triv = _trivial_index(f0, V)
         cand = [k for k in range(len(mu)) if k != k_triv]
         k = max(cand, key=lambda kk: abs(mu[kk]))
         v = np.real(V[:, k]) if abs(np.real(V[:, k])).max() > 1e-12 else np.imag(V[:, k])
@@ -258,7 +259,6 @@ def _doubled_guess(col, x_pd: np.ndarray, h: float):
     D = sol.y.T                                   # Phi(tau) v, D[-1] ~ -v
     Yo = orbit(tau)
     s = np.r_[0.5 * tau[:-1], 0.5 + 0.5 * tau]
-    Y2 = np.vstack([Yo[:-1], Yo]) + h * np.vstack([D[:-1], -D])
     scale = float(np.max(np.ptp(Yo, axis=0)))
     Y2 = np.vstack([Yo[:-1], Yo]) + h * scale * np.vstack([D[:-1], -D])
     guess = PeriodicOrbit(sysx, s, Y2, 2 * T, "period-doubling guess", {"pd_multiplier": complex(mu[k])})

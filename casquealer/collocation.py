@@ -170,7 +170,6 @@ class CollocationTable:
         V = np.vander(self.nodes, m + 1, increasing=True)
         C = np.linalg.inv(V)  # l_k(s) = sum_q C[q, k] s^q
         q = np.arange(m + 1)
-        self.coef = C
         self.D = np.array([[np.sum(q[1:] * C[1:, k] * s ** (q[1:] - 1)) for s in c] for k in range(m + 1)])
         self.end = C.sum(axis=0)
         self.dm = math.factorial(m) * C[m, :]
@@ -181,11 +180,6 @@ class CollocationTable:
     @property
     def radau(self) -> bool:
         return self.scheme == "radau"
-
-    def basis(self, s: np.ndarray) -> np.ndarray:
-        """l_k(s) for all k: array (len(s), m+1)."""
-        s = np.atleast_1d(s)
-        return np.vander(s, self.ncol + 1, increasing=True) @ self.coef
 
 
 # ------------------------------------------------------------------------------------------
@@ -391,10 +385,8 @@ class CondensedSolver:
         self._rows = np.concatenate([rr.ravel(), rr.ravel(), rz.ravel(), re.ravel()])
         self._cols = np.concatenate([cc_self.ravel(), cc_next.ravel(), cz.ravel(), ce.ravel()])
         self._shape = (nr, nr)
-        self.last_transfer: np.ndarray | None = None
         self.last_monodromy: np.ndarray | None = None
         self.recursion = True
-        self.stats = {"recursion": 0, "lu": 0, "kinematic": 0}
 
     @property
     def kinematic(self) -> bool:
@@ -435,7 +427,6 @@ class CondensedSolver:
             X[:, mK:] = np.linalg.solve(G2[:, :, :mR], G2[:, :, mR:])
             np.matmul(P[:, :, :mR], X[:, mK:], out=X[:, :mK])
             np.subtract(P[:, :, mR:], X[:, :mK], out=X[:, :mK])
-            self.stats["kinematic"] += 1
             return X
         return np.linalg.solve(aug[:, :, :mn], aug[:, :, mn:])
 
@@ -490,12 +481,6 @@ class CondensedSolver:
         Ti = self.transfer_matrices(nz)
         return _affine_prefix(Ti)[-1].copy()
 
-    def blocks(self, nz: np.ndarray):
-        """(A (N, nb, nb) interval blocks, C (N, n, n) next-interval continuity blocks, Z (N, nb, k)
-        border columns, E (q_jac, ncol) further rows) from the nonzeros, natural order."""
-        v = np.r_[np.asarray(nz, float), 0.0]
-        return v[self.idx_blk], v[self.idx_next], v[self.idx_z], v[self.idx_e]
-
     def solve(self, nz: np.ndarray, rhs: np.ndarray, extra_rows: np.ndarray | None = None) -> np.ndarray:
         """Solve [J; extra_rows] dx = rhs for J given by its nonzeros ``nz`` (CasADi order).
 
@@ -525,7 +510,6 @@ class CondensedSolver:
         s = ER[:, :, n:].sum(axis=0)
         Eredz = Ez + s[:, :k]
         cre = rhs[nY:] - s[:, k]
-        self.last_transfer = C[:, :, :n]
         self.last_monodromy = None
         sol = None
         if self.recursion and self._minus_identity_next(nz):
@@ -535,9 +519,6 @@ class CondensedSolver:
                                    np.concatenate([Ered0.transpose(1, 0, 2).reshape(k, -1), Eredz], axis=1).ravel()])
             M = sp.csc_matrix((data, (self._rows, self._cols)), shape=self._shape)
             sol = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1).solve(np.concatenate([-C[:, :, n + k].ravel(), cre]))
-            self.stats["lu"] += 1
-        else:
-            self.stats["recursion"] += 1
         out = np.empty(nY + k)
         Yv = out[:nY].reshape(N, nb)
         Yv[:, :n] = sol[:N * n].reshape(N, n)
@@ -764,14 +745,6 @@ class _Assembler:
         pe.run()
         return pe.F.reshape(self.N, self.m, self.n)
 
-    def _dtimes(self, Y):
-        """sum_k Y_{i,k} l_k'(s_j), accumulated over k in order: (N, m, n)."""
-        D = self.D
-        acc = D[0][None, :, None] * Y[:, 0:1, :]
-        for kk in range(1, self.m + 1):
-            acc = acc + D[kk][None, :, None] * Y[:, kk:kk + 1, :]
-        return acc
-
     def _dref(self, Yref: np.ndarray) -> np.ndarray:
         """sum_k Yref_{i,k} l_k'(s_j), (N, m, n), kept for the last reference (it changes once
         per continuation point, not per Newton iteration)."""
@@ -852,7 +825,6 @@ class _Core:
     def __init__(self, system: System, ntst: int, ncol: int, scheme: str):
         if int(ntst) != ntst or ntst < 2:
             raise ParameterError(f"ntst must be an integer >= 2, got {ntst!r}")
-        t0 = time.perf_counter()
         self.tab = tab = collocation_table(ncol, scheme)
         n, N, m = system.n_states, int(ntst), tab.ncol
         self.n, self.N, self.m = n, N, m
@@ -863,18 +835,13 @@ class _Core:
         self.psyms = [ca.SX.sym(f"p_{name}") for name in self.param_names]
         self.Yref = ca.SX.sym("Yref", nY)
         self.h = ca.SX.sym("h", N)
-        self.Phi = ca.SX.sym("Phi", N * m * n)
-        self.yeq = ca.SX.sym("yeq", n)
-        self.eps = ca.SX.sym("eps")
         self._system = system
         self._sym: dict | None = None
-        self.build_time = time.perf_counter() - t0
         self._funcs: dict = {}
 
     def _symbolic(self) -> dict:
-        """The symbolic residual (collocation, continuity, periodicity, phase) and amplitude row."""
+        """The symbolic residual (collocation, continuity, periodicity, phase)."""
         if self._sym is None:
-            t0 = time.perf_counter()
             system, tab = self._system, self.tab
             n, N, m = self.n, self.N, self.m
             Y, T, Yref, h = self.Y, self.T, self.Yref, self.h
@@ -896,17 +863,7 @@ class _Core:
                 for j in range(m):
                     phase += w[j] * ca.dot(Yi[:, j + 1], dref[:, j])
             main = ca.vertcat(*parts)
-            # amplitude condition (start from a Hopf point): projection onto phi(tau) = Re(v e^{2 pi i tau})
-            Phim = ca.reshape(self.Phi, n, N * m)
-            num, den = 0, 0
-            for i in range(N):
-                for j in range(m):
-                    c = i * m + j
-                    num += h[i] * w[j] * ca.dot(Yc[:, c] - self.yeq, Phim[:, c])
-                    den += h[i] * w[j] * ca.dot(Phim[:, c], Phim[:, c])
-            self._sym = {"main": main, "phase": phase, "residual": ca.vertcat(main, phase),
-                         "amp_eq": num / den - self.eps}
-            self.build_time += time.perf_counter() - t0
+            self._sym = {"main": main, "phase": phase, "residual": ca.vertcat(main, phase)}
         return self._sym
 
     @property
@@ -920,10 +877,6 @@ class _Core:
     @property
     def residual(self) -> ca.SX:
         return self._symbolic()["residual"]
-
-    @property
-    def amp_eq(self) -> ca.SX:
-        return self._symbolic()["amp_eq"]
 
     def point_eval(self, system: System, k: int | None) -> _PointEval:
         """The point function at the N m collocation points (f, df/dy, df/dp_k), cached."""
@@ -939,53 +892,22 @@ class _Core:
             self._funcs[key] = _Assembler(self, system, form, k)
         return self._funcs[key]
 
-    def jacobian(self, x: ca.SX, amplitude: bool = False) -> ca.SX:
+    def jacobian(self, x: ca.SX) -> ca.SX:
         """d(residual)/dx, assembled row block by row block.
 
         ``ca.jacobian`` of the whole residual is very slow here (about 30 s for the brake model at
         N = 80): the phase row is dense and so are the T and parameter columns, which defeats
         CasADi's one-sided colouring. The banded collocation/continuity block (forward mode, few
-        colours) and the dense phase (and amplitude) rows (reverse mode) are differentiated
-        separately, which takes a fraction of a second.
+        colours) and the dense phase row (reverse mode) are differentiated separately, which
+        takes a fraction of a second.
         """
-        blocks = [ca.jacobian(self.main, x), ca.jacobian(self.phase, x)]
-        if amplitude:
-            blocks.append(ca.jacobian(self.amp_eq, x))
-        return ca.vertcat(*blocks)
+        return ca.vertcat(ca.jacobian(self.main, x), ca.jacobian(self.phase, x))
 
     # -- functions, built lazily ------------------------------------------------------------
-    def fixed_function(self) -> tuple[ca.Function, _Evaluator]:
-        """(x = [Y, T], data = [Yref, p, h]) -> (r, J)."""
-        if "fixed" not in self._funcs:
-            x = ca.vertcat(self.Y, self.T)
-            data = ca.vertcat(self.Yref, *self.psyms, self.h)
-            J = self.jacobian(x)
-            f = ca.Function("coll_fixed", [x, data], [self.residual, J], ["x", "data"], ["r", "J"])
-            self._funcs["fixed"] = (f, _Evaluator(f), x, data)
-        return self._funcs["fixed"][:2]
-
-    def condensed(self, f: ca.Function) -> CondensedSolver:
-        """A CondensedSolver for the Jacobian output of ``f`` (cached by function name)."""
-        key = ("condensed", f.name(), f.sparsity_out(1).nnz(), f.sparsity_out(1).size2())
-        if key not in self._funcs:
-            self._funcs[key] = CondensedSolver(self.N, self.m, self.n, f.sparsity_out(1))
-        return self._funcs[key]
-
     def free_symbols(self, k: int):
         x = ca.vertcat(self.Y, self.T, self.psyms[k])
         data = ca.vertcat(self.Yref, *[s for i, s in enumerate(self.psyms) if i != k], self.h)
         return x, data
-
-    def amp_function(self, k: int) -> tuple[ca.Function, _Evaluator]:
-        """(x = [Y, T, p_k], data = [Yref, p_other, h, Phi, yeq, eps]) -> (r, J), square."""
-        key = ("amp", k)
-        if key not in self._funcs:
-            x, data = self.free_symbols(k)
-            data = ca.vertcat(data, self.Phi, self.yeq, self.eps)
-            r = ca.vertcat(self.residual, self.amp_eq)
-            f = ca.Function("coll_amp", [x, data], [r, self.jacobian(x, amplitude=True)], ["x", "data"], ["r", "J"])
-            self._funcs[key] = (f, _Evaluator(f))
-        return self._funcs[key]
 
     def residual_function(self, x: ca.SX, data: ca.SX, extra: ca.SX | None = None,
                           extra_data: ca.SX | None = None, name: str = "g") -> ca.Function:
@@ -1829,7 +1751,6 @@ def periodic_orbit(model_or_system: System | None, guess, method: str = "colloca
         orbit = Collocation(system, ntst, ncol, scheme, mesh=new_mesh).solve(orbit, solver, tol, max_iter,
                                                                             trivial_tol=trivial_tol)
         orbit.info.update({k: v for k, v in info.items() if k in ("start", "hopf_steps")})
-        orbit.info["adapted"] = orbit.info.get("adapted", 0) + 1
     orbit.info["adapted"] = int(adapt)
     orbit.info["total_time"] = time.perf_counter() - t0
     return orbit

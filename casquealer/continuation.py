@@ -453,6 +453,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     max_dist = 0.0
     natural = opt.method == "natural"
     inv0 = invariant(x) if invariant is not None else None
+    d_last = 0.0  # distance of the last accepted point from the start (0 for the start itself)
 
     while len(X) < opt.max_steps:
         x_k, t_k = X[-1], T[-1]
@@ -556,8 +557,8 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
             near = dist < max(opt.close_tol, 0.5 * ds)
         else:
             dist = float(np.linalg.norm(invariant(x_new) - inv0))
-            d_prev = float(np.linalg.norm(invariant(x_k) - inv0))
-            near = len(X) > 10 and (dist < max(opt.close_tol, 0.5 * ds) or dist + d_prev < 1.5 * ds)
+            near = len(X) > 10 and (dist < max(opt.close_tol, 0.5 * ds) or dist + d_last < 1.5 * ds)
+        d_last = dist  # the distance of the point the next step starts from
         max_dist = max(max_dist, dist)
         if len(X) > 3 and max_dist > 10 * opt.close_tol and near:
             closed, stop_reason = True, "closed"

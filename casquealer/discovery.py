@@ -39,6 +39,7 @@ def find_periodic_orbits(model: System, n_starts: int = 12, seed: int = 0, scale
     smax = 30.0 if scale is None else float(scale)
     n_dof = getattr(model, "n_dof", model.n_states)
     found: list[PeriodicOrbit] = []
+    amps: list[float] = []  # their x amplitudes (half peak-to-peak), computed once
     outcomes = {"periodic": 0, "equilibrium": 0, "diverged": 0, "not converged": 0}
     for k in range(int(n_starts)):
         mag = np.exp(rng.uniform(np.log(0.1), np.log(smax)))
@@ -70,14 +71,15 @@ def find_periodic_orbits(model: System, n_starts: int = 12, seed: int = 0, scale
         if orbit is None:
             continue
         a = orbit.amplitude(0, "peak")
-        for o in found:
-            if abs(o.period - orbit.period) < 1e-4 * o.period and abs(o.amplitude(0, "peak") - a) < 1e-4 * max(a, 1e-12):
+        for o, a_o in zip(found, amps):
+            if abs(o.period - orbit.period) < 1e-4 * o.period and abs(a_o - a) < 1e-4 * max(a, 1e-12):
                 o.info["hits"] = o.info.get("hits", 1) + 1
                 break
         else:
             orbit.info["hits"] = 1
             found.append(orbit)
-    found.sort(key=lambda o: -o.amplitude(0, "peak"))
+            amps.append(a)
+    found = [o for _, o in sorted(zip(amps, found), key=lambda p: -p[0])]
     for o in found:
         o.info["outcomes"] = dict(outcomes)
     return found

@@ -185,23 +185,6 @@ class FloquetResult:
 # ------------------------------------------------------------------------------------------
 # (a) condensation of the collocation equations
 # ------------------------------------------------------------------------------------------
-def _jacobians(system, Y: np.ndarray, pv: np.ndarray) -> np.ndarray:
-    """J(y_k) for the rows y_k of Y, shape (len(Y), n, n); the mapped function is cached and
-    evaluated through CasADi's buffer API."""
-    from .collocation import _Evaluator
-
-    K, n = Y.shape
-    key = ("floquet_jac_map", K)
-    cache = system._shared
-    if key not in cache:
-        J = ca.densify(ca.jacobian(system.rhs_expr, system.y))
-        f = ca.Function("J", [system.y, system.p], [J]).map(K)
-        cache[key] = _Evaluator(f)
-    ev = cache[key]
-    out = ev(Y.T.ravel(order="F"), np.repeat(pv[:, None], K, axis=1).ravel(order="F"))[0]  # column-major (n, K*n)
-    return out.reshape(K, n, n).transpose(0, 2, 1)
-
-
 def monodromy_condensation(orbit: PeriodicOrbit) -> np.ndarray:
     """Monodromy matrix of a collocation orbit as the product of interval transfer matrices.
 
@@ -220,7 +203,7 @@ def monodromy_condensation(orbit: PeriodicOrbit) -> np.ndarray:
     h = np.diff(mesh)
     pv = orbit.system.param_vector()
     Yc = Y[:, 1:, :].reshape(N * m, n)
-    Jf = _jacobians(orbit.system, Yc, pv).reshape(N, m, n, n)  # Jf[i, j] = J(Y_{i,j+1})
+    Jf = orbit.system.jacobian_many(Yc, pv).reshape(N, m, n, n)  # Jf[i, j] = J(Y_{i,j+1})
     eye = np.eye(n)
     # A[i]: rows (j, s), cols (k, s'), j, k = 1..m
     A = np.einsum("kj,ab->jakb", tab.D[1:, :], eye)[None].repeat(N, axis=0)  # (N, m, n, m, n)

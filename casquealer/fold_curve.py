@@ -200,13 +200,6 @@ class FoldSystem:
         X0[self.n:self.n + self.ny] = v
         return X0, self.data(x_fold, v)
 
-    def singular_values(self, X: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """Two smallest singular values of J_y at X (a fold: the smallest is ~0)."""
-        _, J = self.problem.evaluate(X, D)
-        J = J.toarray() if hasattr(J, "toarray") else np.asarray(J)
-        Jy = np.delete(J[: self.ny, : self.n], self.setup.p1_index, axis=1)
-        return np.linalg.svd(Jy, compute_uv=False)[-2:]
-
 
 # -- the result --------------------------------------------------------------------------------
 @dataclass

@@ -411,15 +411,6 @@ class HarmonicBalance:
         _, q = self.time_samples(x, n)
         return {"first": first, "peak": 0.5 * (q.max(axis=0) - q.min(axis=0))}
 
-    def joint_strain(self, x: np.ndarray, joint: int = 0) -> float:
-        """Nonlinear joint strain u_HB = |a . q_1| / ||q_1|| of paper eq. (6) (first harmonic)."""
-        q1 = self.complex_amplitudes(x, self.harmonics[0])
-        nrm = np.linalg.norm(q1)
-        if nrm == 0:
-            return float("nan")
-        a = self.model.numeric_matrices()["a"][:, joint]
-        return float(abs(a @ q1) / nrm)
-
     def describe(self) -> dict:
         return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
                 "phase_dof": self.model.dof_names[self.phase_dof], "phase": self.phase, "forces": self.forces}

@@ -343,8 +343,7 @@ class JenkinsPhases:
     ----------
     model : MechanicalModel
         All attachments must be :class:`~casquealer.joints.ElastoSlipJoint` with the
-        hysteretic law.  The joint parameters are read by the names ``kt`` and ``FR`` (or the
-        joint's ``kt_param`` / ``FR_param`` attributes when it defines them).
+        hysteretic law.  The joint parameters are read by the names ``kt`` and ``FR``.
     h_max : float, optional
         Largest uniform step of the event search grid.  Default: min(0.5 / ||Atil||_1,
         2 pi / (40 omega_max)) over the all-stick and all-slip modes, so that no event pair
@@ -374,8 +373,8 @@ class JenkinsPhases:
         self.n = model.n_dof
         self.nj = self.a.shape[1]
         self.N = 2 * self.n + self.nj
-        self.kt = np.array([model.param(getattr(att.joint, "kt_param", "kt")) for att in model.attachments])
-        self.FR = np.array([model.param(getattr(att.joint, "FR_param", "FR")) for att in model.attachments])
+        self.kt = np.full(len(model.attachments), model.param("kt"))
+        self.FR = np.full(len(model.attachments), model.param("FR"))
         self.Minv = np.linalg.inv(self.M)
         self._cache: dict = {}
         ref = []
@@ -680,10 +679,11 @@ def _first_true(mask: np.ndarray) -> int:
 class _Runner:
     """Block-stepping event-driven propagation on a uniform grid (internal)."""
 
-    def __init__(self, ph: JenkinsPhases, section=None, max_events: int = 1_000_000):
+    def __init__(self, ph: JenkinsPhases, section=None, max_events: int = 1_000_000, section_dir: int = 0):
         self.ph = ph
         self.section = section  # (row c over z, direction) or None
         self.max_events = max_events
+        self.section_dir = section_dir
 
     def _rows(self, mode):
         d = self.ph.data(mode)
@@ -920,10 +920,6 @@ class _Runner:
         return dict(z=z, mode=mode, t=t, events=events, stm=Phi, stopped=stopped,
                     knots=knots.arrays(), out=out.arrays())
 
-    @property
-    def section_dir(self):
-        return getattr(self, "_section_dir", 0)
-
     def _arm(self, mode, rows, meta, z, just_fired=True):
         """Arming flags after a phase start: functions at ~0 are disarmed unless leaving."""
         H = rows @ z
@@ -1019,9 +1015,7 @@ def _section_row(ph: JenkinsPhases, section) -> tuple[np.ndarray, int] | tuple[N
 
 def _make_runner(ph, section, max_events):
     row, direction = _section_row(ph, section)
-    r = _Runner(ph, row, max_events)
-    r._section_dir = direction
-    return r
+    return _Runner(ph, row, max_events, direction)
 
 
 def _phases(model, h_max, h_exact=None) -> JenkinsPhases:
@@ -1091,14 +1085,13 @@ def simulate_event_driven(model, y0, t_end: float, n_out: int | None = None, *, 
         raise ParameterError("n_out must be at least 2")
     start = _time.perf_counter()
     ph = _phases(model, h_max)
-    mode, y = ph.initial_mode(y0, project=project)
     every = None
     if n_out is not None:
         spacing = (t_end - t0) / (int(n_out) - 1)
         k = max(1, math.ceil(spacing / ph.h - 1e-9))
         ph = _phases(model, h_max, spacing / k)
-        mode, y = ph.initial_mode(y0, project=project)
         every = k
+    mode, y = ph.initial_mode(y0, project=project)
     runner = _make_runner(ph, section, max_events)
     if every is None:
         every = 0 if dense else None
@@ -1413,30 +1406,6 @@ class EventOrbit:
                                 method="bounded", options={"xatol": 1e-12})
             vals.append(float(traj.sample(r.x)[0, i]))
         return 0.5 * (vals[0] - vals[1])
-
-    def first_harmonic_amplitude(self, name: str) -> float:
-        """|X1| of the state's first Fourier harmonic (uniform samples of one period)."""
-        x = self.trajectory.column(name)[:-1]
-        return float(abs(first_harmonic(x)))
-
-    def slip_fraction(self, joint: int = 0) -> float:
-        """Fraction of the period the joint spends slipping (from the event times)."""
-        ev = [e for e in self.events if e.joint == joint]
-        if not ev:
-            return 0.0
-        tot, t_on = 0.0, None
-        for e in ev:
-            if e.kind == "stick-slip":
-                t_on = e.time
-            elif t_on is not None:
-                tot += e.time - t_on
-                t_on = None
-        if t_on is not None:
-            tot += self.T - t_on
-        first = ev[0]
-        if first.kind == "slip-stick":  # slipping at t = 0 (not for stick starts)
-            tot += first.time
-        return tot / self.T
 
     def summary(self) -> str:
         return (f"T = {self.T:.10g} (omega = {self.frequency:.8g}), x amp = {self.amplitude('x'):.8g}, "

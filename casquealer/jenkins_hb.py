@@ -177,12 +177,11 @@ class ExactJenkinsHB(HarmonicBalance):
     def _u(self, uc, theta, der=0):
         return sum(c * v for c, v in zip(uc, _eval_basis(self.terms, np.asarray(theta, float), der)))
 
-    def switching_angles(self, x: np.ndarray, kt: float | None = None, FR: float | None = None) -> np.ndarray:
+    def switching_angles(self, x: np.ndarray) -> np.ndarray:
         """The four angles of the orbit with coefficients x[:n_x] (any HB layout of this basis),
         from its joint deflection: maximum, slip onset, minimum, slip onset. Raises
         CasquealerError when the joint does not slip."""
-        kt = self.model.param("kt") if kt is None else kt
-        FR = self.model.param("FR") if FR is None else FR
+        kt, FR = self.model.param("kt"), self.model.param("FR")
         uc = self.deflection_coefficients(x)
         th = np.linspace(0.0, TWO_PI, 4096, endpoint=False)
         u = self._u(uc, th)

@@ -48,7 +48,7 @@ def leading_state(col, x: np.ndarray) -> int:
     return int(np.argmax(np.abs(np.fft.rfft(col.samples(x, 64), axis=0)[1])))
 
 
-def _remesh_monitor(col, base_monitor, weights: np.ndarray, param_index: int, closure, coarse: int, min_steps: int):
+def _remesh_monitor(col, base_monitor, param_index: int, closure, coarse: int, min_steps: int):
     """Monitor of one segment of :func:`run_remeshed`: stops with ``"remesh"`` when the mesh that
     :func:`~casquealer.collocation.adapt_mesh` would make for the current orbit puts ``coarse`` or
     more of its points into one interval of the current mesh (the orbit's stick-to-slip corners
@@ -166,7 +166,7 @@ def run_remeshed(problem, col, x0, data0, opt, param_weight: float, direction, s
             r = continue_curve(problem, x_start, pidx, direction=d, tangent=tangent,
                                options=dataclasses.replace(opt, ds=ds, max_steps=left), weights=w, data=data,
                                update_data=cur.update_data,
-                               monitor=_remesh_monitor(cur, monitor_factory(), w, pidx, closure, coarse, seg_min),
+                               monitor=_remesh_monitor(cur, monitor_factory(), pidx, closure, coarse, seg_min),
                                start_check=start_check)
             off = len(X) - 1 if X else 0
             first = 1 if X else 0

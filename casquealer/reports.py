@@ -327,9 +327,7 @@ class BranchCorrector:
         """Fixed data of the residual: parameters and the phase reference (the guess itself)."""
         if self.method == "collocation":
             return self.col.data_value(x_ref)
-        if hasattr(self.hb, "data_value"):
-            return self.hb.data_value(self.base.param_vector(), x_ref)
-        return self.base.param_vector()
+        return self.hb.data_value(self.base.param_vector(), x_ref)
 
     def omega(self, x: np.ndarray) -> float:
         """Angular frequency of a solution vector."""

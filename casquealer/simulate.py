@@ -167,10 +167,6 @@ def section_crossings(t: np.ndarray, Y: np.ndarray, dY: np.ndarray, state: int, 
     return np.array(out)
 
 
-def _rhs_many(system: System, Y: np.ndarray, pv: np.ndarray) -> np.ndarray:
-    return np.asarray(system.rhs.map(Y.shape[0])(Y.T, np.repeat(pv[:, None], Y.shape[0], axis=1))).T
-
-
 def _refine_crossing(system: System, t_k: float, y_k: np.ndarray, t_guess: float, state: int, level: float,
                      rtol: float, atol: float, method: str) -> tuple[float, np.ndarray]:
     """Newton on the crossing time, t <- t - (y_s(t) - level) / f_s(y(t)), with short integrations
@@ -293,7 +289,7 @@ def steady_state_orbit(system: System, y0: Sequence[float], t_transient: float |
     def chunk(t0_, y0_, length):
         n_c = nice(int(min(max(length / dt, 200), 400000)))
         t_, Y_ = sim(y0_, t0_, t0_ + length, n_c)
-        return t_, Y_, _rhs_many(system, Y_, pv)
+        return t_, Y_, system.rhs_many(Y_, pv)
 
     scale = max(scale, float(np.max(np.abs(y_now))))
     t, Y, dY = chunk(t_now, y_now, 10 * T_lin)
@@ -423,7 +419,7 @@ def orbit_from_samples(system: System, t: Sequence[float], Y: Sequence[Sequence[
     ranges = Y.max(axis=0) - Y.min(axis=0)
     s_idx = int(np.argmax(ranges)) if state is None else (system.state_index(state) if isinstance(state, str) else int(state))
     level = float(Y[:, s_idx].mean())
-    dY = _rhs_many(system, Y, system.param_vector())
+    dY = system.rhs_many(Y, system.param_vector())
     tc = section_crossings(t, Y, dY, s_idx, level)
     if len(tc) < 2:
         raise ParameterError(f"cannot estimate the period: only {len(tc)} upward crossing(s) of "

@@ -178,6 +178,30 @@ class System:
         """CasADi function (y, p) -> df/dy, by algorithmic differentiation."""
         return ca.Function("rhs_jac", [self.y, self.p], [ca.jacobian(self.rhs_expr, self.y)], ["y", "p"], ["J"])
 
+    def _mapped(self, what: str, K: int):
+        """Buffer-API evaluator of f (``what="rhs"``) or df/dy (``"jacobian"``, dense) mapped over K
+        points, cached per structure and K (the K of a sampled period repeats)."""
+        key = ("mapped", what, int(K))
+        cache = self._shared
+        if key not in cache:
+            from .collocation import _Evaluator
+
+            expr = self.rhs_expr if what == "rhs" else ca.jacobian(self.rhs_expr, self.y)
+            cache[key] = _Evaluator(ca.Function(what, [self.y, self.p], [ca.densify(expr)]).map(int(K)))
+        return cache[key]
+
+    def rhs_many(self, Y: np.ndarray, pv: np.ndarray) -> np.ndarray:
+        """f(y_k, p) for the rows y_k of Y: shape (K, n_states)."""
+        K = Y.shape[0]
+        out = self._mapped("rhs", K)(Y.T.ravel(order="F"), np.repeat(pv[:, None], K, axis=1).ravel(order="F"))[0]
+        return out.reshape(K, self.n_states)
+
+    def jacobian_many(self, Y: np.ndarray, pv: np.ndarray) -> np.ndarray:
+        """df/dy(y_k, p) for the rows y_k of Y: shape (K, n_states, n_states)."""
+        K, n = Y.shape
+        out = self._mapped("jacobian", K)(Y.T.ravel(order="F"), np.repeat(pv[:, None], K, axis=1).ravel(order="F"))[0]
+        return out.reshape(K, n, n).transpose(0, 2, 1)  # column-major (n, K n)
+
     def _build_rhs(self, y: ca.SX, p: ParamSymbols) -> ca.SX:  # pragma: no cover - abstract
         raise NotImplementedError
 
