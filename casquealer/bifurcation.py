@@ -91,8 +91,7 @@ class _Segment:
     def point(self, s: float) -> np.ndarray:
         c = self.d * self.w
         guess = self.xa + s * self.d
-        x, st = _correct(self.problem, self.data, guess, c, float(np.dot(c, self.xa)) + s, self.opt)
-        st.pop("_jacobian", None)
+        x, st, _ = _correct(self.problem, self.data, guess, c, float(np.dot(c, self.xa)) + s, self.opt)
         if not st["converged"]:
             raise CasquealerError(f"locating a bifurcation: corrector failed at s = {s:.3g} (|F| = {st['residual']:.2e})")
         return x

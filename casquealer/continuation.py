@@ -162,6 +162,11 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
     (with a residual that is no worse than 1e3 tol). Raises nothing: ``stats["converged"]``
     tells.
     """
+    return _newton(fun, x0, tol, max_iter, step_tol, solve)[:2]
+
+
+def _newton(fun, x0, tol, max_iter, step_tol, solve):
+    """:func:`newton`, also returning the Jacobian at the returned point (for the tangent there)."""
     x = np.array(x0, float)
     r, J = fun(x)
     norms = [float(np.linalg.norm(r, np.inf))]
@@ -180,8 +185,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
         converged = norms[-1] <= tol or (small_step and norms[-1] <= 1e3 * tol)
         if it >= 3 and norms[-1] > 1e2 * norms[0]:
             break  # diverging
-    return x, {"iterations": it, "residual": norms[-1], "converged": bool(converged), "residual_history": norms,
-               "_jacobian": J}
+    return x, {"iterations": it, "residual": norms[-1], "converged": bool(converged), "residual_history": norms}, J
 
 
 @dataclass
@@ -341,16 +345,17 @@ def initial_tangent(J, param_index: int, direction: float, w, problem: CasadiRes
 
 def _correct(problem: CasadiResidual, data, x_guess: np.ndarray, c: np.ndarray, beta: float,
              opt: ContinuationOptions, max_iter: int | None = None):
-    """Solve the bordered system [F(x); c . x - beta] = 0 from ``x_guess`` with the chosen solver."""
+    """Solve the bordered system [F(x); c . x - beta] = 0 from ``x_guess`` with the chosen solver.
+    Returns (x, stats, J at x or None: IPOPT does not give it)."""
     if opt.solver == "ipopt":
-        return problem.ipopt_correct(x_guess, data, c, beta, opt.newton_tol)
+        return (*problem.ipopt_correct(x_guess, data, c, beta, opt.newton_tol), None)
 
     def system(xx):
         r, J = problem.evaluate(xx, data)
         return np.append(r, np.dot(c, xx) - beta), J
 
-    return newton(system, x_guess, tol=opt.newton_tol * problem.tolerance_scale(x_guess),
-                  max_iter=max_iter or opt.newton_max_iter, solve=lambda J, b: problem.solve_bordered(J, c, b))
+    return _newton(system, x_guess, opt.newton_tol * problem.tolerance_scale(x_guess),
+                   max_iter or opt.newton_max_iter, 1e-12, lambda J, b: problem.solve_bordered(J, c, b))
 
 
 def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *, direction: float = 1.0,
@@ -421,8 +426,7 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
     else:
         e_0 = np.asarray(start_row, float)
     x0 = np.asarray(x0, float)
-    x, st = _correct(problem, data, x0, e_0, float(np.dot(e_0, x0)), opt, 4 * opt.newton_max_iter)
-    st.pop("_jacobian", None)
+    x, st, J = _correct(problem, data, x0, e_0, float(np.dot(e_0, x0)), opt, 4 * opt.newton_max_iter)
     if not st["converged"]:
         raise ConvergenceError(
             f"{opt.label}: the start point did not converge (|F| = {st['residual']:.2e} after {st['iterations']} "
@@ -431,7 +435,8 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         reason = start_check(x)
         if reason:
             raise ConvergenceError(f"{opt.label}: {reason}")
-    r, J = problem.evaluate(x, data)
+    if J is None:  # IPOPT corrector: evaluate the Jacobian at the start
+        _, J = problem.evaluate(x, data)
     if tangent is None and start_row is not None:
         rhs = np.zeros(n)
         rhs[-1] = 1.0
@@ -463,13 +468,12 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
                 stop_reason = "fold"
                 break
             x_pred = x_k + t_k * (ds * np.sign(t_k[param_index]) / t_k[param_index])
-            x_new, st = _correct(problem, data, x_pred, e_p, float(x_pred[param_index]), opt)
+            x_new, st, J = _correct(problem, data, x_pred, e_p, float(x_pred[param_index]), opt)
         else:
             x_pred = x_k + ds * t_k
             c = t_k * w
-            x_new, st = _correct(problem, data, x_pred, c, float(np.dot(c, x_pred)), opt)
+            x_new, st, J = _correct(problem, data, x_pred, c, float(np.dot(c, x_pred)), opt)
         ok = st["converged"]
-        J = st.pop("_jacobian", None)
         if ok and accept is not None and not accept(x_k, x_new):
             ok = False
         if ok:
@@ -607,8 +611,7 @@ def join_runs(runs: Sequence[ContinuationResult]) -> JoinedCurve:
 
 def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):
     c = t_base * w
-    x, st = _correct(problem, data, x_base + s * t_base, c, float(np.dot(c, x_base)) + s, opt)
-    J = st.pop("_jacobian", None)
+    x, st, J = _correct(problem, data, x_base + s * t_base, c, float(np.dot(c, x_base)) + s, opt)
     if not st["converged"]:
         return None, None
     if J is None:
@@ -646,6 +649,5 @@ def _solve_at_param(problem, data, x0, x1, ip, value, opt):
     lam = (value - x0[ip]) / (x1[ip] - x0[ip])
     e = np.zeros(len(x0))
     e[ip] = 1.0
-    x, st = _correct(problem, data, x0 + lam * (x1 - x0), e, value, opt)
-    st.pop("_jacobian", None)
+    x, st, _ = _correct(problem, data, x0 + lam * (x1 - x0), e, value, opt)
     return (x, st) if st["converged"] else (None, st)

@@ -451,7 +451,7 @@ def continue_fold_curve(setup: FoldSetup, x_fold: np.ndarray, p2: float, bounds2
             sections.append(BranchPoint("section", float(value), i, X_s, {
                 "p1": float(x[i1]), "omega": setup.omega(x),
                 "amplitudes": {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}}))
-    clean = [{k: v for k, v in s.items() if k not in ("residual_history", "_jacobian")} for s in stats]
+    clean = [{k: v for k, v in s.items() if k != "residual_history"} for s in stats]
     times = [s.get("time", 0.0) for s in clean[1:]]
     info = dict(meta or {})
     info.update({"options": setup.info, "build_time": build_time, "continuation_time": elapsed,

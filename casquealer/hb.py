@@ -357,7 +357,6 @@ class HarmonicBalance:
             return np.append(np.asarray(r).ravel(), row @ z), np.vstack([np.asarray(J), row])
 
         z, st = newton(fun, np.r_[c0, omega], tol=tol * max(1.0, float(np.max(np.abs(c0)))), max_iter=max_iter)
-        st.pop("_jacobian", None)
         if not st["converged"]:
             raise ConvergenceError(f"HB solve did not converge (|F| = {st['residual']:.2e} after {st['iterations']} iterations)")
         if np.linalg.norm(z[:-1]) < 1e-6 * np.linalg.norm(c0):

@@ -262,7 +262,7 @@ def _assemble(method: str, param: str, base: System, X, stats, datas, special, s
             "joints": [j.describe() for j in getattr(base, "joints", [])], "params": base.params,
             "stop_reason": stop, "closed": closed, "ends_on_equilibrium": [bool(r) for r in returned]}
     meta.update(meta_extra)
-    clean = [{k: v for k, v in s.items() if k not in ("residual_history", "_jacobian")} for s in stats]
+    clean = [{k: v for k, v in s.items() if k != "residual_history"} for s in stats]
     br = Branch(param, params, omega, X, amps, strain, clean, special, meta)
     br._datas = datas  # continuation data per point (phase references), not saved
     return br
