@@ -106,17 +106,18 @@ def plot_hopf_curves(curves: Sequence, family: str, path: str | Path = "fig03.pn
     return save_figure(fig, path, pdf)
 
 
-SPECIAL_MARKERS = {"fold": ("s", "C1", "FP"), "hopf": ("o", "C3", "HP"), "branch_point": ("D", "C2", "BP"),
+#: marker, colour, abbreviation of special points (by kind)
+SPECIAL_MARKERS = {"hopf": ("o", "C3", "HP"), "fold": ("s", "C1", "FP"), "branch_point": ("D", "C2", "BP"),
                    "period_doubling": ("v", "C4", "PD"), "neimark_sacker": ("^", "C5", "NS")}
 
 
-def _segments(mask: np.ndarray):
-    """Index ranges [i, j] (inclusive, overlapping by one point) of constant ``mask`` values."""
+def runs_of_equal(labels) -> list[tuple[int, int, object]]:
+    """(start, stop inclusive, label) runs of equal labels, neighbouring runs sharing a point (so
+    that line segments drawn per run join up)."""
     out, start = [], 0
-    for i in range(1, len(mask) + 1):
-        if i == len(mask) or mask[i] != mask[start]:
-            v = mask[start]
-            out.append((start, min(i, len(mask) - 1), bool(v) if isinstance(v, (bool, np.bool_)) else int(v)))
+    for i in range(1, len(labels) + 1):
+        if i == len(labels) or labels[i] != labels[start]:
+            out.append((start, min(i, len(labels) - 1), labels[start]))
             start = i
     return out
 
@@ -137,7 +138,7 @@ def draw_branch(ax, branch, dof: str = "x", kind: str = "first", color=None, lab
         state = np.asarray(branch.stable, int)
         state[list(branch.meta.get("marginal_points", []))] = 2
         first = True
-        for i, j, st in _segments(state):
+        for i, j, st in runs_of_equal(state):
             line, = ax.plot(p[i:j + 1], a[i:j + 1], {0: "--", 1: "-", 2: ":"}[st], color=color, lw=lw,
                             label=label if first else None)
             color, first = line.get_color(), False
@@ -169,7 +170,7 @@ def draw_equilibrium(ax, sweep_or_none, param_range):
     if sweep_or_none is None:
         return
     v, unst = sweep_or_none.values, sweep_or_none.unstable
-    for i, j, u in _segments(unst):
+    for i, j, u in runs_of_equal(unst):
         ax.plot(v[i:j + 1], np.zeros(j - i + 1), "--" if u else "-", color="k", lw=1.2)
 
 

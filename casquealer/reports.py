@@ -38,6 +38,7 @@ import numpy as np
 from .branch import Branch, BranchPoint
 from .errors import CasquealerError
 from .io import write_csv
+from .plotting import SPECIAL_MARKERS, runs_of_equal
 
 __all__ = ["STABLE", "UNSTABLE", "MARGINAL", "NO_ORBIT", "UNKNOWN", "point_verdicts", "branch_segment",
            "interpolate_segment", "ComparisonTable", "BranchCorrector", "compare_branches", "MethodComparison", "compare_methods",
@@ -50,9 +51,7 @@ STABLE, UNSTABLE, MARGINAL, NO_ORBIT, UNKNOWN = "stable", "unstable", "marginal"
 
 LINESTYLES = {STABLE: "-", UNSTABLE: "--", MARGINAL: ":", NO_ORBIT: "-", UNKNOWN: "-"}
 # marker, colour, abbreviation of special points and of stability changes (by kind)
-MARKERS = {"hopf": ("o", "C3", "HP"), "fold": ("s", "C1", "FP"), "branch_point": ("D", "C2", "BP"),
-           "period_doubling": ("v", "C4", "PD"), "neimark_sacker": ("^", "C5", "NS"),
-           "unclassified": ("x", "k", "stability change (unclassified)")}
+MARKERS = {**SPECIAL_MARKERS, "unclassified": ("x", "k", "stability change (unclassified)")}
 # branch colours of overlays (kept apart from the marker colours above)
 METHOD_COLORS = ["C0", "C8", "C6", "C9", "C7"]
 
@@ -541,16 +540,6 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 # -- figures -----------------------------------------------------------------------------------------
-def _runs(labels: Sequence[str]):
-    """(start, stop inclusive, label) runs of equal labels, neighbouring runs sharing a point."""
-    out, start = [], 0
-    for i in range(1, len(labels) + 1):
-        if i == len(labels) or labels[i] != labels[start]:
-            out.append((start, min(i, len(labels) - 1), labels[start]))
-            start = i
-    return out
-
-
 def draw_floquet_branch(ax, branch: Branch, dof: str = "x", kind: str = "first", color=None, lw: float = 1.4,
                         mark_special: bool = True, mark_changes: bool = True) -> str:
     """Draw a branch's amplitude vs parameter with the Floquet verdict as line style.
@@ -570,7 +559,7 @@ def draw_floquet_branch(ax, branch: Branch, dof: str = "x", kind: str = "first",
     for i, v in enumerate(verdicts):
         if v == NO_ORBIT and len(verdicts) > 1:
             verdicts[i] = verdicts[i - 1] if i > 0 else verdicts[1]
-    for i, j, v in _runs(verdicts):
+    for i, j, v in runs_of_equal(verdicts):
         line, = ax.plot(p[i:j + 1], a[i:j + 1], LINESTYLES[v], color=color, lw=lw)
         color = line.get_color()
     if mark_special:
