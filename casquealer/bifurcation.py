@@ -267,7 +267,8 @@ def _doubled_guess(col, x_pd: np.ndarray, h: float):
 
 def _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max):
     """The period-2 branch born at a period doubling, by collocation on 2 ntst intervals."""
-    from .periodic import _assemble, _merge, branch_collocation, signal_measures
+    from .measures import signal_measures
+    from .periodic import _assemble, _merge, branch_collocation
 
     opts = branch.meta["options"]
     col = branch_collocation(branch, model)
@@ -318,7 +319,7 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
     parameter values (e.g. the other branch points): the run stops when it comes back to the
     primary branch there.
     """
-    from .periodic import _assemble, _merge, branch_collocation, signal_measures
+    from .periodic import _assemble, _merge, branch_collocation
 
     if change.kind == "period_doubling":
         return _switch_period_doubling(branch, model, change, h, max_steps, bounds, ds_max)
@@ -366,12 +367,8 @@ def switch_branch(branch: Branch, model, change: StabilityChange, h: float = 1e-
         if runs[-1].closed:
             break
     X, stats, datas, special, stop, closed = _merge(runs)
-    ndof = getattr(base, "n_dof", base.n_states)
-    a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
     nY = col.n_y
-
-    def measure(x):
-        return signal_measures(col.samples(x, 512)[:, :ndof], a_joint)
+    measure = col.measures
 
     meta = {"options": opts, "origin": {"branch_point": change.value, "h": h, "singular_values": sv[-3:].tolist()}}
     br = _assemble("collocation", branch.param_name, base, X, stats, datas, special, stop, closed, measure,

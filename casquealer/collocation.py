@@ -1396,6 +1396,14 @@ class Collocation:
         x = np.asarray(x, float).ravel()
         return cache[key] @ x[:self.core.nY].reshape(-1, self.core.n)
 
+    def measures(self, x: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """(first-harmonic amplitudes, half peak-to-peak, u_HB) of the orbit x: the displacement
+        part (the DOFs of a mechanical model, else every state) of :meth:`samples`."""
+        from .measures import N_MEASURE, joint_direction, signal_measures
+
+        ndof = getattr(self.system, "n_dof", self.system.n_states)
+        return signal_measures(self.samples(x, n or N_MEASURE)[:, :ndof], joint_direction(self.system))
+
     def _sample_matrix(self, n: int) -> sp.csr_matrix:
         """B with samples = B @ (node values, (N (m+1), n_states)), replicating
         :func:`_orbit_from_nodes` (stored rows as combinations of the nodes) and

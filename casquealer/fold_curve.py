@@ -58,12 +58,12 @@ from .branch import Branch, BranchPoint, SavedResult, _jsonable
 from .continuation import CasadiResidual, ContinuationOptions, continue_curve, join_runs, newton
 from .errors import CasquealerError, ParameterError
 from .io import write_csv
+from .measures import amplitude_info
 from .system import System
 
 __all__ = ["FoldSetup", "FoldSystem", "FoldCurve", "continue_fold_curve", "continue_folds", "fold_setup",
            "hb_fold_setup", "collocation_fold_setup", "tied_params"]
 
-N_MEASURE = 512  # uniform samples per period for the amplitude measures (as in periodic.py)
 
 
 def tied_params(param2: str | Sequence[str]) -> tuple[str, ...]:
@@ -434,7 +434,7 @@ def continue_fold_curve(setup: FoldSetup, x_fold: np.ndarray, p2: float, bounds2
     dofs = list(setup.dofs)
     for s in special:
         f, pk = setup.measure(fs.core(s.x))
-        s.info["amplitudes"] = {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}
+        s.info["amplitudes"] = amplitude_info(dofs, f, pk)
     amps = {"first": {d: np.empty(len(X)) for d in dofs}, "peak": {d: np.empty(len(X)) for d in dofs}}
     omega = np.empty(len(X))
     for i, Xi in enumerate(X):
@@ -450,7 +450,7 @@ def continue_fold_curve(setup: FoldSetup, x_fold: np.ndarray, p2: float, bounds2
             f, pk = setup.measure(x)
             sections.append(BranchPoint("section", float(value), i, X_s, {
                 "p1": float(x[i1]), "omega": setup.omega(x),
-                "amplitudes": {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}}))
+                "amplitudes": amplitude_info(dofs, f, pk)}))
     clean = [{k: v for k, v in s.items() if k != "residual_history"} for s in stats]
     times = [s.get("time", 0.0) for s in clean[1:]]
     info = dict(meta or {})
@@ -508,18 +508,13 @@ def hb_fold_setup(hb, base: System, param: str, param2: str | Sequence[str], par
     x = [coefficients (and any auxiliary unknowns), omega, p1]; data = [parameter vector,
     phase reference], so p2's slots are its entries in the parameter vector.
     """
-    from .periodic import signal_measures
-
     members = tied_params(param2)
     slots = _slots(base, members, param)
     x, d, r = hb.residual_function(param)
     pv = base.param_vector()
     n_x = hb.layout.n_x
-    a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
-
     def measure(xv):
-        _, q = hb.time_samples(xv, N_MEASURE)
-        return signal_measures(q, a_joint)[:2]
+        return hb.measures(xv)[:2]
 
     weights = np.ones(x.numel())
     weights[-1] = param_weight
@@ -542,8 +537,6 @@ def collocation_fold_setup(col, param2: str | Sequence[str], param_weight: float
     x = [node values Y, period T, p1]; data = [Yref, parameters without p1, mesh steps h], so
     p2's slots are its entries among the parameters without p1.
     """
-    from .periodic import signal_measures
-
     if col.param is None:
         raise ParameterError("the collocation needs a free parameter (Collocation(..., param=...))")
     base = col.system
@@ -552,13 +545,10 @@ def collocation_fold_setup(col, param2: str | Sequence[str], param_weight: float
     k1 = col.param_k
     nY = col.n_y
     slots = [nY + (k if k < k1 else k - 1) for k in slots]
-    ndof = getattr(base, "n_dof", base.n_states)
-    a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
-    nst = base.n_states
+    ndof, nst = getattr(base, "n_dof", base.n_states), base.n_states
 
     def measure(xv):
-        Y = col.samples(xv, N_MEASURE)
-        return signal_measures(Y[:, :ndof], a_joint)[:2]
+        return col.measures(xv)[:2]
 
     def deviation(xv):
         Y = xv[:nY].reshape(-1, nst)

@@ -410,6 +410,13 @@ class HarmonicBalance:
         _, q = self.time_samples(x, n)
         return {"first": first, "peak": 0.5 * (q.max(axis=0) - q.min(axis=0))}
 
+    def measures(self, x: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """(first-harmonic amplitudes, half peak-to-peak, u_HB) of the solution x
+        (:func:`casquealer.measures.signal_measures` on ``n`` samples, default N_MEASURE)."""
+        from .measures import N_MEASURE, joint_direction, signal_measures
+
+        return signal_measures(self.time_samples(x, n or N_MEASURE)[1], joint_direction(self.model))
+
     def describe(self) -> dict:
         return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
                 "phase_dof": self.model.dof_names[self.phase_dof], "phase": self.phase, "forces": self.forces}

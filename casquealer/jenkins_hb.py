@@ -306,7 +306,7 @@ def continue_hb_exact(model: MechanicalModel, param: str, start: Branch | np.nda
         stops where the joint stops slipping (the top of the linear segment over a Hopf point:
         ``stop_reason`` says "slip onset").
     """
-    from .periodic import N_MEASURE, _assemble, _check_bounds, _merge, _param_weight, _run, signal_measures
+    from .periodic import _assemble, _check_bounds, _merge, _param_weight, _run
 
     bounds = _check_bounds(param, bounds)
     if isinstance(start, Branch):
@@ -362,15 +362,10 @@ def continue_hb_exact(model: MechanicalModel, param: str, start: Branch | np.nda
                 monitor_factory, None, None, False, direction, accept)
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
-    a_joint = base.numeric_matrices()["a"][:, 0]
-
-    def measure(x):
-        return signal_measures(hb.time_samples(x, N_MEASURE)[1], a_joint)
-
     meta = {"options": hb.describe(), "continuation_time": elapsed,
             "x_layout": f"HB coefficients ({hb.layout.n_coef} x {hb.layout.n_dof}), switching angles (4), omega, "
                         f"{param}"}
-    return _assemble("hb-jenkins-exact", param, base, X, stats, datas, special, stop, closed, measure,
+    return _assemble("hb-jenkins-exact", param, base, X, stats, datas, special, stop, closed, hb.measures,
                      lambda x: x[-2], meta, False, None, (False, False), None)
 
 

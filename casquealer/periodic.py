@@ -26,6 +26,7 @@ from .branch import Branch, BranchPoint
 from .continuation import ContinuationOptions, continue_curve, join_runs
 from .errors import CasquealerError, ParameterError
 from .hb import HarmonicBalance
+from .measures import amplitude_info, signal_measures
 from .linear import HopfPoint
 from .mechanical import MechanicalModel
 from .system import System
@@ -35,35 +36,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["continue_hb", "continue_collocation", "hb_branch_stability", "signal_measures", "branch_orbit",
            "branch_model", "branch_collocation", "hb_orbit_state"]
-
-N_MEASURE = 512  # uniform samples per period for the amplitude measures
-
-
-# -- shared pieces ---------------------------------------------------------------------------------
-def signal_measures(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-    """Amplitude measures from uniform samples q (n, n_dof) of one period.
-
-    Returns (first-harmonic amplitude per DOF, half peak-to-peak per DOF, u_HB), where the
-    first harmonic is 2|DFT_1|/n (exact for trigonometric polynomials of degree < n/2), the
-    peaks are refined by a parabola through the largest sample and its neighbours, and
-    u_HB = |a . q_1| / ||q_1|| (paper eq. 6) with q_1 the complex first-harmonic amplitudes
-    (NaN without joint direction ``a`` or for a zero orbit).
-    """
-    n = q.shape[0]
-    Q1 = 2.0 * np.fft.rfft(q, axis=0)[1] / n
-    first = np.abs(Q1)
-
-    def extreme(col, sign):
-        k = int(np.argmax(sign * col))
-        y0, y1, y2 = col[(k - 1) % n], col[k], col[(k + 1) % n]
-        den = y0 - 2 * y1 + y2
-        return y1 - 0.125 * (y2 - y0) ** 2 / den if den != 0 else y1
-
-    peak = np.array([0.5 * (extreme(q[:, j], +1) - extreme(q[:, j], -1)) for j in range(q.shape[1])])
-    nrm = np.linalg.norm(Q1)
-    strain = float(abs(a @ Q1) / nrm) if (a is not None and nrm > 0) else float("nan")
-    return first, peak, strain
-
 
 def _check_bounds(param: str, bounds):
     if bounds is None:
@@ -253,7 +225,7 @@ def _assemble(method: str, param: str, base: System, X, stats, datas, special, s
         if s.kind == "fold" and any(abs(s.value - v) < 1e-6 * max(1.0, abs(v)) for v in hopf_values) and \
                 float(np.max(np.abs(f))) < 1e-2 * amp_max:
             continue
-        s.info["amplitudes"] = {"first": dict(zip(dofs, map(float, f))), "peak": dict(zip(dofs, map(float, pk)))}
+        s.info["amplitudes"] = amplitude_info(dofs, f, pk)
         if s.kind == "hopf":
             s.info["amplitudes"] = {k: {d: 0.0 for d in dofs} for k in ("first", "peak")}
         kept.append(s)
@@ -501,11 +473,7 @@ def continue_hb(model: MechanicalModel, param: str, start: Any, harmonics: Seque
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     returned = _returned_ends(runs)
-    a_joint = base.numeric_matrices()["a"][:, 0] if base.attachments else None
-
-    def measure(x):
-        _, q = hb.time_samples(x, N_MEASURE)
-        return signal_measures(q, a_joint)
+    measure = hb.measures
 
     meta = {"options": hb.describe(), "build_time": build_time, "continuation_time": elapsed,
             "x_layout": f"HB coefficients ({hb.layout.n_coef} x {hb.layout.n_dof}, row-major: c0?, a_h, b_h per "
@@ -776,13 +744,10 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
     elapsed = time.perf_counter() - t0
     X, stats, datas, special, stop, closed = _merge(runs)
     returned = _returned_ends(runs)
-    ndof = getattr(base, "n_dof", base.n_states)
-    a_joint = base.numeric_matrices()["a"][:, 0] if getattr(base, "attachments", None) else None
     col_of = point_discretisations(runs, X, special, col)
 
     def measure(x):
-        Y = col_of(x).samples(x, N_MEASURE)
-        return signal_measures(Y[:, :ndof], a_joint)
+        return col_of(x).measures(x)
 
     meta = {"options": {"ntst": ntst, "ncol": ncol, "scheme": scheme, "mesh": col.mesh.tolist(), "adapt": adapt,
                         "remesh": remesh},

@@ -296,15 +296,10 @@ class BranchCorrector:
     """
 
     def __init__(self, branch: Branch, model):
-        from .periodic import N_MEASURE
-
         self.branch, self.method = branch, branch.meta.get("method")
         self.base = model.with_params(**branch.meta.get("params", {}))
         self.param = branch.param_name
-        self.n_measure = N_MEASURE
         opts = branch.meta.get("options", {})
-        a = self.base.numeric_matrices()["a"] if getattr(self.base, "attachments", None) else None
-        self.a_joint = None if a is None else a[:, 0]
         if self.method == "hb":
             from .hb import HarmonicBalance
 
@@ -333,15 +328,8 @@ class BranchCorrector:
         return float(x[-2]) if self.method == "hb" else float(2 * np.pi / x[-2])
 
     def measures(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """(first-harmonic amplitudes, half peak-to-peak, u_HB) of a solution vector."""
-        from .periodic import signal_measures
-
-        if self.method == "hb":
-            _, q = self.hb.time_samples(x, self.n_measure)
-        else:
-            _, Y = self.col.orbit(x).sample(self.n_measure)
-            q = Y[:, : getattr(self.base, "n_dof", self.base.n_states)]
-        return signal_measures(q, self.a_joint)
+        """(first-harmonic amplitudes, half peak-to-peak, u_HB) of a solution vector, as on the branch."""
+        return (self.hb if self.method == "hb" else self.col).measures(x)
 
     def solve(self, value: float, i: int, j: int | None = None, tol: float = 1e-10,
               max_iter: int = 25) -> tuple[np.ndarray, int, float]:
