@@ -1215,8 +1215,7 @@ class CollocationProblem(CasadiResidual):
                 return dx
         except (np.linalg.LinAlgError, RuntimeError, ValueError):
             pass
-        A = sp.vstack([J, sp.csr_matrix(np.atleast_2d(extra_rows))], format="csc")
-        return spla.splu(A).solve(rhs)
+        return super().solve_bordered(J, extra_rows, rhs)
 
     def monodromy(self, J: sp.csc_matrix) -> np.ndarray:
         """Monodromy matrix from the Jacobian J = evaluate(x, data)[1] at a converged point (the

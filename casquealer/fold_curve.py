@@ -519,13 +519,7 @@ def hb_fold_setup(hb, base: System, param: str, param2: str | Sequence[str], par
     weights = np.ones(x.numel())
     weights[-1] = param_weight
     info = dict(hb.describe(), method="hb")
-    meeting, admissible = getattr(hb, "meeting_measure", None), getattr(hb, "admissible", None)
-    if getattr(hb, "forces", "aft") == "describing" and any(type(j).__name__ == "ElastoSlipJoint"
-                                                            for j in getattr(base, "joints", [])):
-        # a stick-slip joint's fold curve ends at slip onset (the describing function's kink)
-        from .jenkins_hb import describing_slip_measures
-
-        meeting, admissible = describing_slip_measures(hb, base, param)
+    meeting, admissible = hb.fold_measures(param)
     return FoldSetup(x, d, r, x.numel() - 1, tuple(slots), lambda xv: hb.data_value(pv, xv), weights, measure,
                      lambda xv: float(xv[-2]), list(base.dof_names), meeting_measure=meeting, admissible=admissible,
                      deviation=lambda xv: np.asarray(xv[:n_x]), info=info)

@@ -160,6 +160,20 @@ class HarmonicBalance:
         """Coefficient matrix X (n_coef, n_dof) from an unknown vector."""
         return np.asarray(x[: self.layout.n_x]).reshape(self.layout.n_coef, self.layout.n_dof)
 
+    def basis_terms(self) -> list[tuple[str, int]]:
+        """The basis in coefficient order: ("c", 0) for the constant, then ("c", h), ("s", h)."""
+        return ([("c", 0)] if self.constant else []) + [(k, h) for h in self.harmonics for k in ("c", "s")]
+
+    def embed_coefficients(self, x: np.ndarray, other: "HarmonicBalance") -> np.ndarray:
+        """The coefficients of ``other``'s unknowns x in this basis: the terms both have copied,
+        the others zero."""
+        X = np.zeros((self.layout.n_coef, self.layout.n_dof))
+        mine = self.basis_terms()
+        for jo, t in enumerate(other.basis_terms()):
+            if t in mine:
+                X[mine.index(t)] = other.coefficients(x)[jo]
+        return X.ravel()
+
     def complex_amplitudes(self, x: np.ndarray, h: int = 1) -> np.ndarray:
         """Complex amplitude q_h = a_h - i b_h of each DOF, so q(t) = Re(sum q_h e^{i h omega t})."""
         if h not in self.harmonics:
@@ -416,6 +430,18 @@ class HarmonicBalance:
         from .measures import N_MEASURE, joint_direction, signal_measures
 
         return signal_measures(self.time_samples(x, n or N_MEASURE)[1], joint_direction(self.model))
+
+    def fold_measures(self, param: str) -> tuple:
+        """(meeting measure, admissibility check) for a fold curve of this discretisation, or
+        (None, None): with describing functions a stick-slip joint's fold curve ends at slip onset
+        (the describing function's kink), see :func:`casquealer.jenkins_hb.describing_slip_measures`."""
+        from .joints import ElastoSlipJoint
+
+        if self.forces == "describing" and any(isinstance(j, ElastoSlipJoint) for j in self.model.joints):
+            from .jenkins_hb import describing_slip_measures
+
+            return describing_slip_measures(self, self.model, param)
+        return None, None
 
     def describe(self) -> dict:
         return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,

@@ -126,19 +126,6 @@ def _hill_matrices(hb: HarmonicBalance, model: MechanicalModel) -> ca.Function:
     return f
 
 
-def _embed(hb_src: HarmonicBalance, hb_full: HarmonicBalance, coeffs: np.ndarray) -> np.ndarray:
-    """Coefficients of ``hb_src`` written in the (larger) layout of ``hb_full``."""
-    out = np.zeros(hb_full.layout.n_x)
-    n = hb_src.layout.n_dof
-    for d in range(n):
-        if hb_src.constant:
-            out[hb_full.coef_index("c", 0, d)] = coeffs[hb_src.coef_index("c", 0, d)]
-        for h in hb_src.harmonics:
-            for kind in "ab":
-                out[hb_full.coef_index(kind, h, d)] = coeffs[hb_src.coef_index(kind, h, d)]
-    return out
-
-
 def hill_exponents(hb: HarmonicBalance, coeffs: np.ndarray, omega: float, model: MechanicalModel | None = None,
                    n_harmonics: int | None = None) -> np.ndarray:
     """Floquet exponents of an HB solution by Hill's method (see module docstring).
@@ -153,7 +140,7 @@ def hill_exponents(hb: HarmonicBalance, coeffs: np.ndarray, omega: float, model:
     if key not in cache:
         cache[key] = HarmonicBalance(model, range(0, H + 1), constant=True, n_time=key[2])
     full = cache[key]
-    c = _embed(hb, full, coeffs)
+    c = full.embed_coefficients(coeffs, hb)
     D0, D1, D2 = (np.asarray(ca.densify(m)) for m in _hill_matrices(full, model)(c, omega, model.param_vector()))
     m = D0.shape[0]
     D2inv = np.linalg.inv(D2)

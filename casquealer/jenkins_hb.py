@@ -81,11 +81,6 @@ def _int_product(k1: str, m1: int, k2: str, m2: int, a, b):
     return 0.5 * (_int_trig("s", m1 + m2, a, b) - _int_trig("s", m1 - m2, a, b))
 
 
-def _basis_list(constant: bool, harmonics: Sequence[int]) -> list[tuple[str, int]]:
-    """The HB basis in coefficient order: ("c", 0) for the constant, then ("c", h), ("s", h)."""
-    return ([("c", 0)] if constant else []) + [(k, h) for h in harmonics for k in ("c", "s")]
-
-
 def _eval_basis(basis, theta, derivative: int = 0):
     """Basis functions (or their derivatives) at theta, as a list."""
     out = []
@@ -109,7 +104,7 @@ def exact_force_coefficients(basis, uc, th, kt, FR):
     Parameters
     ----------
     basis : list of (kind, h)
-        HB basis (:func:`_basis_list`).
+        HB basis (:meth:`HarmonicBalance.basis_terms`).
     uc : sequence
         Coefficients of the joint deflection u(theta) in that basis.
     th : sequence of 4
@@ -162,7 +157,11 @@ class ExactJenkinsHB(HarmonicBalance):
         joints = model.joints
         if len(joints) != 1 or not isinstance(joints[0], ElastoSlipJoint) or joints[0].law != "hysteretic":
             raise CasquealerError("ExactJenkinsHB needs a model with exactly one hysteretic ElastoSlipJoint")
-        self.terms = _basis_list(self.constant, self.harmonics)
+
+    @property
+    def terms(self) -> list[tuple[str, int]]:
+        """The HB basis in coefficient order (:meth:`HarmonicBalance.basis_terms`)."""
+        return self.basis_terms()
 
     # -- unknowns ---------------------------------------------------------------------------------
     def angles(self, x: np.ndarray) -> np.ndarray:
@@ -175,7 +174,7 @@ class ExactJenkinsHB(HarmonicBalance):
         return self.coefficients(x) @ a
 
     def _u(self, uc, theta, der=0):
-        return sum(c * v for c, v in zip(uc, _eval_basis(self.terms, np.asarray(theta, float), der)))
+        return sum(c * v for c, v in zip(uc, _eval_basis(self.basis_terms(), np.asarray(theta, float), der)))
 
     def switching_angles(self, x: np.ndarray) -> np.ndarray:
         """The four angles of the orbit with coefficients x[:n_x] (any HB layout of this basis),
@@ -217,13 +216,7 @@ class ExactJenkinsHB(HarmonicBalance):
     def embed(self, x: np.ndarray, other: "ExactJenkinsHB") -> np.ndarray:
         """x of ``other`` (another basis, e.g. HB {1}) in this basis: shared coefficients copied,
         the others zero; angles, omega and the parameter kept."""
-        X = np.zeros((self.layout.n_coef, self.layout.n_dof))
-        Xo = other.coefficients(x)
-        for jo, b in enumerate(other.terms):
-            if b in self.terms:
-                X[self.terms.index(b)] = Xo[jo]
-        n_o = other.layout.n_x
-        return np.concatenate([X.ravel(), np.asarray(x[n_o:], float)])
+        return np.concatenate([self.embed_coefficients(x, other), np.asarray(x[other.layout.n_x:], float)])
 
     # -- checks used by the continuation ---------------------------------------------------------
     def slip_angle(self, x: np.ndarray) -> float:
@@ -263,9 +256,13 @@ class ExactJenkinsHB(HarmonicBalance):
         uc = ca.mtimes(X, a)
         th = x[L.n_x:L.n_x + self.n_angles]
         kt, FR = p[model.param_index("kt")], p[model.param_index("FR")]
-        Fc, eqs = exact_force_coefficients(self.terms, [uc[j] for j in range(L.n_coef)],
+        Fc, eqs = exact_force_coefficients(self.basis_terms(), [uc[j] for j in range(L.n_coef)],
                                            [th[k] for k in range(self.n_angles)], kt, FR)
         return ca.vertcat(*Fc), eqs
+
+    def fold_measures(self, param: str) -> tuple:
+        """A fold curve of the exact closure ends where the joint stops slipping."""
+        return self.meeting_measure, self.admissible
 
     @classmethod
     def from_options(cls, model: MechanicalModel, opts: dict) -> "ExactJenkinsHB":
@@ -330,7 +327,7 @@ def continue_hb_exact(model: MechanicalModel, param: str, start: Branch | np.nda
         src = None
         x_src = np.asarray(start, float)
     hb = ExactJenkinsHB(base, harmonics, None, phase_dof=phase_dof if phase_dof is not None else 0)
-    if src is not None and src.terms != hb.terms:
+    if src is not None and src.basis_terms() != hb.basis_terms():
         x_src = hb.embed(x_src, src)
     if len(x_src) != hb.layout.n_x + hb.n_angles + 2:
         raise ParameterError(f"start vector has {len(x_src)} entries, the exact HB {list(hb.harmonics)} needs "

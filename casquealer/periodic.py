@@ -687,8 +687,7 @@ def continue_collocation(model: System, param: str, start: Any, ntst: int | None
     col = Collocation(base, ntst, ncol, scheme, param=param, mesh=mesh)
     problem = col.problem()
     build_time = time.perf_counter() - t_build
-    x0 = col.pack(orbit0)
-    x0[-1] = orbit0.system.param(param) if orbit0.system is not None else base.param(param)
+    x0 = col.pack(orbit0)  # with the parameter of the orbit's system
     if bounds is not None and not bounds[0] <= x0[-1] <= bounds[1]:
         raise ParameterError(f"the start ({param} = {x0[-1]:g}) lies outside the bounds {bounds}")
     n_x = len(x0)
