@@ -558,13 +558,14 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
         # closed curve
         if invariant is None:
             dist = math.sqrt(np.dot((x_new - X[0]) * w, x_new - X[0]))
-            near = dist < max(opt.close_tol, 0.5 * ds)
+            max_dist = max(max_dist, dist)
+            back = len(X) > 3 and max_dist > 10 * opt.close_tol and dist < max(opt.close_tol, 0.5 * ds)
         else:
             dist = float(np.linalg.norm(invariant(x_new) - inv0))
-            near = len(X) > 10 and (dist < max(opt.close_tol, 0.5 * ds) or dist + d_last < 1.5 * ds)
+            max_dist = max(max_dist, dist)
+            back = returned_to_start(dist, d_last, ds, len(X), max_dist, opt.close_tol)
         d_last = dist  # the distance of the point the next step starts from
-        max_dist = max(max_dist, dist)
-        if len(X) > 3 and max_dist > 10 * opt.close_tol and near:
+        if back:
             closed, stop_reason = True, "closed"
             break
         # step adaptation
@@ -575,6 +576,16 @@ def continue_curve(problem: CasadiResidual, x0: np.ndarray, param_index: int, *,
 
     progress.close(stop_reason)
     return ContinuationResult(np.array(X), np.array(T), stats, special, stop_reason, closed, param_index, datas)
+
+
+def returned_to_start(dist: float, d_prev: float | None, step: float, n_points: int, max_dist: float,
+                      close_tol: float) -> bool:
+    """Whether a curve compared by a time-shift invariant feature has come back to its start: the
+    point is within max(close_tol, step / 2) of the start's features, or the last step passed
+    the start (d_prev + dist < 1.5 step), after more than 10 points and an excursion of at least
+    10 close_tol."""
+    near = n_points > 10 and (dist < max(close_tol, 0.5 * step) or (d_prev is not None and dist + d_prev < 1.5 * step))
+    return bool(max_dist > 10 * close_tol and near)
 
 
 @dataclass

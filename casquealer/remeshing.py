@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .continuation import continue_curve
+from .continuation import continue_curve, returned_to_start
 from .errors import ParameterError
 
 __all__ = ["run_remeshed", "point_discretisations", "collocation_invariant", "leading_state"]
@@ -148,9 +148,7 @@ def run_remeshed(problem, col, x0, data0, opt, param_weight: float, direction, s
             d_prev = ref["d_prev"]
             ref["d_prev"] = dist
             ref["max_dist"] = max(ref["max_dist"], dist)
-            near = ref["count"] > 10 and (dist < max(opt.close_tol, 0.5 * step)
-                                          or (d_prev is not None and dist + d_prev < 1.5 * step))
-            return bool(ref["max_dist"] > 10 * opt.close_tol and near)
+            return returned_to_start(dist, d_prev, step, ref["count"], ref["max_dist"], opt.close_tol)
         return closure
 
     runs = []
