@@ -65,7 +65,9 @@ def crossing_branch(problem, data, x0, t0, x1, t1, w) -> bool:
     signs = []
     for x, t in ((x0, t0), (x1, t1)):
         _, J = problem.evaluate(x, data)
-        signs.append(determinant_sign(append_row(J, np.asarray(t) * w)))
+        row = np.asarray(t) * w
+        sign_of = getattr(problem, "bordered_determinant_sign", None)
+        signs.append(sign_of(J, row) if sign_of is not None else determinant_sign(append_row(J, row)))
     return signs[0] * signs[1] < 0
 
 

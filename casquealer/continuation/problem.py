@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 
 from casquealer.core.ipopt import feasibility_solver, solve_feasibility
-from casquealer.core.linear_solve import append_row, dm_to_csc, solve_linear
+from casquealer.core.linear_solve import append_row, determinant_sign, dm_to_csc, solve_linear
 
 
 class CasadiResidual:
@@ -53,6 +53,11 @@ class CasadiResidual:
         """Solve [J; extra_rows] dx = rhs (one dense extra row). Discretisations with structure
         (collocation) override this with a faster solver."""
         return solve_linear(append_row(J, np.ravel(extra_rows)), rhs)
+
+    def bordered_determinant_sign(self, J, extra_row: np.ndarray) -> int:
+        """Sign of det [J; extra_row] (the branch-point test function), from an LU factorisation;
+        discretisations with structure (collocation) override this."""
+        return determinant_sign(append_row(J, np.ravel(extra_row)))
 
     #: IPOPT corrector with the limited-memory Hessian (see :mod:`casquealer.core.ipopt`)
     ipopt_limited_memory = False

@@ -23,7 +23,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack as _lapack
 
+from casquealer.core.kernels import compiled_kernels
 from casquealer.core.matrix_products import ProductEigen, product_eigenvalues
+from casquealer.periodic.collocation import condensation_kernel
 from casquealer.periodic.collocation.scheme import CollocationTable
 
 
@@ -115,6 +117,9 @@ class CondensedSolver:
         #: max-abs of the partial products of the last successful recursion (with last_monodromy)
         self.last_growth = float("nan")
         self.recursion = True
+        #: the compiled kernel (:mod:`.condensation_kernel`) when :func:`compiled_kernels` says so
+        self.compiled = compiled_kernels()
+        self._kernel, self._transfer_kernel = condensation_kernel.compiled_kernels() if self.compiled else (None, None)
 
     def _index_blocks(self, sparsity: ca.Sparsity) -> None:
         """Positions of the Jacobian's nonzeros in the interval blocks (an appended 0.0 where a
@@ -308,10 +313,70 @@ class CondensedSolver:
         y = H[:N, :, :n + k] @ u + H[:N, :, n + k]
         return np.concatenate([y.ravel(), u[n:]])
 
+    @property
+    def _kernel_indices(self) -> list[np.ndarray]:
+        """The index arrays of the compiled kernels, int64 and contiguous."""
+        if not hasattr(self, "_kargs"):
+            self._kargs = [np.ascontiguousarray(a, np.int64) for a in
+                           (self._aug_src, self._aug_dst, self._kb_src, self._kb_dst, self.perm, self._ein_cols,
+                            self._e0_cols, self._ez_r, self._ez_c, self._ez_s)]
+        return self._kargs
+
+    def _kernel_ekk(self, nz: np.ndarray) -> np.ndarray:
+        """Ekk for the compiled kernels where the K-state elimination holds for these nonzeros, else 0 x 0."""
+        if self._Ekk is not None and np.array_equal(nz[self._kk_src], self._kk_val):
+            return self._Ekk
+        return np.zeros((0, 0))
+
+    def _solve_compiled(self, nz: np.ndarray, rhs: np.ndarray, extra: np.ndarray) -> np.ndarray | None:
+        """The recursion path of :meth:`solve` by the compiled kernel; None where the caller must take
+        the numpy path (a singular block, growth above GROWTH_LIMIT)."""
+        self._nz = nz
+        out = np.empty(self.ncol)
+        mono = np.empty((self.n, self.n))
+        det = np.zeros(1)
+        ekk = self._kernel_ekk(nz)
+        growth = self._kernel(nz, rhs, np.ascontiguousarray(extra), self._aug, self._kb, *self._kernel_indices,
+                              self.q_jac, float(self.GROWTH_LIMIT), ekk, out, mono, det)
+        self.last_monodromy, self.last_growth, self.last_det_sign = None, float("nan"), 0
+        if growth < 0:
+            return None
+        self.last_monodromy, self.last_growth = mono, float(growth)
+        # det [J; extra] = (-1)^(m n n N^2) det(Ckk)^N prod_i det(Schur_i) det(M_s): the interleaved
+        # row and column blocks reordered (inner values first), the -I continuity blocks eliminated
+        n, N, mn = self.n, self.N, self.m * self.n
+        sign = det[0] * (-1.0) ** ((mn * n * N * N) % 2)
+        if ekk.size:
+            sign *= self._ckk_sign ** N
+        self.last_det_sign = int(sign)
+        return out
+
+    @property
+    def _ckk_sign(self) -> float:
+        return float(np.linalg.slogdet(self._Ckk)[0])
+
+    def determinant_sign(self, nz: np.ndarray, extra_rows: np.ndarray) -> int | None:
+        """Sign of det [J; extra_rows] from the condensation (the compiled path); None where it
+        cannot tell (no compiled kernel, recursion unsafe): the caller then factorises the matrix."""
+        nz = np.ascontiguousarray(nz, float)
+        if self._kernel is None or not self.recursion or not self._minus_identity_next(nz):
+            return None
+        extra = np.atleast_2d(np.asarray(extra_rows, float))
+        if self.q_jac + extra.shape[0] != self.k:
+            raise ValueError("system is not square")
+        if self._solve_compiled(nz, np.zeros(self.ncol), extra) is None:
+            return None
+        return self.last_det_sign
+
     def transfer_matrices(self, nz: np.ndarray) -> np.ndarray:
         """Interval transfer matrices T_i (N, n, n) from the Jacobian nonzeros: with the border
         unknowns (T, parameter) held fixed, dY_{i+1,0} = T_i dY_{i,0},
         T_i = -C_i^{-1} (Bk_i - Ak_i Ac_i^{-1} Bc_i)."""
+        nz = np.ascontiguousarray(nz, float)
+        if self._transfer_kernel is not None and self._minus_identity_next(nz):
+            Tk = np.empty((self.N, self.n, self.n))
+            if self._transfer_kernel(nz, self._aug, self._kb, *self._kernel_indices[:4], self._kernel_ekk(nz), Tk):
+                return Tk
         self._load(nz, None, None)
         _, C, Cn = self._reduce()
         Tm = C[:, :self.n, :self.n]
@@ -350,6 +415,10 @@ class CondensedSolver:
         if nz.shape != (self.nnz,):
             raise ValueError(f"expected {self.nnz} Jacobian nonzeros, got {nz.shape}")
         rhs = np.asarray(rhs, float)
+        if self._kernel is not None and self.recursion and self._minus_identity_next(nz):
+            out = self._solve_compiled(nz, rhs, extra)
+            if out is not None:
+                return out
         rs = rhs[:nY].reshape(N, nb)
         self._load(nz, rs[:, :mn], rs[:, mn:])
         kb, q0 = self._kb, self.q_jac

@@ -131,6 +131,11 @@ class CollocationProblem(CasadiResidual):
             pass
         return super().solve_bordered(J, extra_rows, rhs)
 
+    def bordered_determinant_sign(self, J: sp.csc_matrix, extra_row: np.ndarray) -> int:
+        """Sign of det [J; extra_row] from the condensation where it applies, else by sparse LU."""
+        sign = self.condensed.determinant_sign(J.data, extra_row)
+        return super().bordered_determinant_sign(J, extra_row) if sign is None else sign
+
     def monodromy(self, J: sp.csc_matrix) -> np.ndarray:
         """Monodromy matrix from the Jacobian J = evaluate(x, data)[1] at a converged point (the
         condensation of :mod:`casquealer.floquet`); ``FloquetResult.from_monodromy(M)`` turns it

@@ -15,6 +15,8 @@ row-block Jacobian :meth:`CollocationCore.jacobian` for the symbolic route.
 
 from __future__ import annotations
 
+import copy
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -22,7 +24,9 @@ import scipy.sparse as sp
 from casquealer.core.errors import ParameterError
 from casquealer.core.evaluation import BufferEvaluator, jit_map, jit_requested
 from casquealer.core.ipopt import feasibility_solver
+from casquealer.core.kernels import compiled_kernels
 from casquealer.core.system import System
+from casquealer.periodic.collocation import residual_kernel
 from casquealer.periodic.collocation.condensation import CondensedSolver, kinematic_states
 from casquealer.periodic.collocation.scheme import SCHEMES, collocation_table
 
@@ -178,6 +182,8 @@ class _Assembler:
         lens = np.r_[np.full(m * n, m + 1), np.full(n, m + 2)]
         indptr = np.r_[0, np.cumsum(np.tile(lens, N))]
         self._lin = sp.csr_matrix((lin_vals.ravel(), lin_cols.ravel(), indptr), shape=(nY, nY))
+        #: the compiled assembly (:mod:`.residual_kernel`) of the forms without the amplitude row
+        self._kernel = residual_kernel.compiled_assemble() if compiled_kernels() and form != "amp" else None
         self._ssum = sp.csr_matrix((np.ones(N * m * n), np.arange(N * m * n), np.arange(0, N * m * n + 1, n)),
                                    shape=(N * m, N * m * n))
 
@@ -250,6 +256,8 @@ class _Assembler:
     def __call__(self, x, data) -> list[np.ndarray]:
         Y, T, p, h, data, o = self._unpack(x, data)
         F = self._points(Y, p)
+        if self._kernel is not None:
+            return self._compiled(Y, T, h, data)
         r, hT, wdref, aux = self._residual(Y, T, h, F, data, o)
         pe, idx = self.pe, self.idx
         v = self.template.copy()
@@ -263,9 +271,32 @@ class _Assembler:
             v[idx["amp"]] = hw[:, :, None] * Phi / den
         return [r, v]
 
+    def _compiled(self, Y: np.ndarray, T: float, h: np.ndarray, data: np.ndarray) -> list[np.ndarray]:
+        """[r, Jnz] by the compiled kernel, from the point function's outputs just computed."""
+        pe, idx, lin = self.pe, self.idx, self._lin
+        if not hasattr(self, "_kargs"):
+            as_int = lambda a: np.ascontiguousarray(a, np.int64)  # noqa: E731
+            empty = np.zeros((self.N, self.m, 0), np.int64)
+            self._kargs = (as_int(pe.prow), as_int(lin.indptr), as_int(lin.indices), np.ascontiguousarray(lin.data))
+            self._kidx = (as_int(idx["jf"]), as_int(idx["T"]), as_int(idx.get("p", empty)), as_int(idx["ph"]))
+            self._no_fp = np.zeros((0, self.n))
+        r, v = np.empty(self.nrow), np.empty(self.nnz)
+        Fp = pe.Fp if pe.Fp is not None else self._no_fp
+        self._kernel(Y.reshape(-1), float(T), np.ascontiguousarray(h), pe.F, pe.J, Fp, self._kargs[0], *self._kargs[1:],
+                     np.ascontiguousarray(self._dref(data[:self.nY])), self.w, self.template,
+                     np.ascontiguousarray(self.jf_const), *self._kidx, r, v)
+        return [r, v]
+
     def csc(self, k: int, nz: np.ndarray) -> sp.csc_matrix:
-        """The Jacobian as a CSC matrix (``k`` is ignored: for the :class:`BufferEvaluator` interface)."""
-        return sp.csc_matrix((nz, self.indices, self.indptr), shape=self.shape)
+        """The Jacobian as a CSC matrix (``k`` is ignored: for the :class:`BufferEvaluator` interface):
+        a shallow copy of one pattern matrix with its own values (the index arrays are shared, and
+        scipy never modifies those of a matrix in canonical form)."""
+        if not hasattr(self, "_pattern_csc"):
+            self._pattern_csc = sp.csc_matrix((np.zeros(self.nnz), self.indices, self.indptr), shape=self.shape)
+            self._pattern_csc.has_canonical_format = True
+        J = copy.copy(self._pattern_csc)
+        J.data = np.asarray(nz, float)
+        return J
 
 
 def _ordered_sum(A: np.ndarray, B: np.ndarray, w: np.ndarray) -> float:

@@ -1,0 +1,305 @@
+"""The condensed bordered solve of the collocation equations as one compiled loop (numba).
+
+The same elimination as :meth:`CondensedSolver.solve
+<casquealer.periodic.collocation.condensation.CondensedSolver.solve>` (see its docstring for the
+block names), written as plain loops over the mesh intervals for :func:`casquealer.core.kernels.compile_kernel`:
+
+1. per interval, X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i] by LU with partial pivoting (after the
+   kinematic elimination where the solver found it valid);
+2. the reduced maps [T_i | G_i | -c_i] = [Bk_i | Zk_i | -rk_i] - Ak_i X_i and the bordering rows
+   reduced the same way;
+3. the recursion H_0 = [I, 0], H_{i+1} = [T_i | G_i | -c_i] H_i + [0 | G_i | -c_i] (y_i = H_i [y_0; z; 1]),
+   with its growth max_i |P_i| (P_i the leading n x n block of H_i: P_N is the monodromy matrix);
+4. the (n + k) system of periodicity and bordering rows by LU, then the mesh and inner values.
+
+The kernel reports failure (a zero pivot, a non-finite value, growth above the limit) instead of
+raising, and the caller falls back to the numpy path (sparse LU where the recursion is unsafe).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from casquealer.core.kernels import compile_kernel
+
+
+def lu_solve_inplace(A: np.ndarray, B: np.ndarray) -> float:
+    """Solve A X = B in place (A overwritten by its LU factors, B by X), Gaussian elimination with
+    partial pivoting. Returns the sign of det(A), 0.0 at a zero or non-finite pivot."""
+    p = A.shape[0]
+    r = B.shape[1]
+    sign = 1.0
+    for c in range(p):
+        piv, best = c, abs(A[c, c])
+        for i in range(c + 1, p):
+            v = abs(A[i, c])
+            if v > best:
+                piv, best = i, v
+        if not (best > 0.0) or not np.isfinite(best):
+            return 0.0
+        if A[piv, c] < 0.0:
+            sign = -sign
+        if piv != c:
+            sign = -sign
+            for j in range(p):
+                A[c, j], A[piv, j] = A[piv, j], A[c, j]
+            for j in range(r):
+                B[c, j], B[piv, j] = B[piv, j], B[c, j]
+        inv = 1.0 / A[c, c]
+        for i in range(c + 1, p):
+            f = A[i, c] * inv
+            if f != 0.0:
+                A[i, c] = f
+                for j in range(c + 1, p):
+                    A[i, j] -= f * A[c, j]
+                for j in range(r):
+                    B[i, j] -= f * B[c, j]
+            else:
+                A[i, c] = 0.0
+    for c in range(p - 1, -1, -1):
+        for i in range(c + 1, p):
+            a = A[c, i]
+            if a != 0.0:
+                for j in range(r):
+                    B[c, j] -= a * B[i, j]
+        inv = 1.0 / A[c, c]
+        for j in range(r):
+            B[c, j] *= inv
+    return sign
+
+
+def inner_solve(aug_i, Ekk, X_i, A, P) -> float:
+    """X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i] of one interval. With the kinematic elimination
+    (``Ekk`` the constant inverse of the K block, mK x mK; 0 x 0 without): P = Ekk [Akr | Z_K], the
+    Schur complement Arr - Ark P_r by LU, then X_K = P_z - P_r X_R; products skip zero entries
+    (Ekk is a Kronecker product with the identity, Ark block diagonal over the points). Returns
+    the sign of det(Ac_i) (times that of det(Ckk) with the elimination), 0.0 at a singular block."""
+    mn = aug_i.shape[0]
+    c1 = X_i.shape[1]
+    mK = Ekk.shape[0]
+    if mK == 0:
+        for r in range(mn):
+            for c in range(mn):
+                A[r, c] = aug_i[r, c]
+            for c in range(c1):
+                X_i[r, c] = aug_i[r, mn + c]
+        return lu_solve_inplace(A, X_i)
+    mR = mn - mK
+    w = mR + c1  # columns of [Akr | Z_K]: inner R values, then the right-hand columns
+    for r in range(mK):
+        for c in range(w):
+            P[r, c] = 0.0
+        for q in range(mK):
+            e = Ekk[r, q]
+            if e != 0.0:
+                for c in range(w):
+                    P[r, c] += e * aug_i[q, mK + c]
+    S = A[:mR, :mR]
+    XR = X_i[mK:, :]
+    for r in range(mR):
+        for c in range(mR):
+            S[r, c] = aug_i[mK + r, mK + c]
+        for c in range(c1):
+            XR[r, c] = aug_i[mK + r, mn + c]
+        for q in range(mK):
+            a = aug_i[mK + r, q]
+            if a != 0.0:
+                for c in range(mR):
+                    S[r, c] -= a * P[q, c]
+                for c in range(c1):
+                    XR[r, c] -= a * P[q, mR + c]
+    sign = lu_solve_inplace(S, XR)
+    if sign == 0.0:
+        return 0.0
+    for r in range(mK):
+        for c in range(c1):
+            X_i[r, c] = P[r, mR + c]
+        for q in range(mR):
+            a = P[r, q]
+            if a != 0.0:
+                for c in range(c1):
+                    X_i[r, c] -= a * XR[q, c]
+    return sign
+
+
+def load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst):
+    """Write the Jacobian nonzeros into the work arrays at their block positions."""
+    fa = aug.reshape(-1)
+    for t in range(aug_dst.shape[0]):
+        fa[aug_dst[t]] = nz[aug_src[t]]
+    fk = kb.reshape(-1)
+    for t in range(kb_dst.shape[0]):
+        fk[kb_dst[t]] = nz[kb_src[t]]
+
+
+def reduce_intervals(aug, kb, Ekk, X, CE) -> float:
+    """Inner solves X_i (:func:`inner_solve`) and the reduced maps CE_i = kb_i[:, mn:mn + c1] - kb_i[:, :mn] X_i
+    of every interval (continuity rows, then bordering rows). Returns the product of the signs
+    of :func:`inner_solve`, 0.0 at a singular block."""
+    N, mn = aug.shape[0], aug.shape[1]
+    c1 = X.shape[2]
+    A = np.empty((mn, mn))
+    P = np.empty((Ekk.shape[0], mn - Ekk.shape[0] + c1))
+    sign = 1.0
+    for i in range(N):
+        si = inner_solve(aug[i], Ekk, X[i], A, P)
+        if si == 0.0:
+            return 0.0
+        sign *= si
+        for r in range(CE.shape[1]):
+            for c in range(c1):
+                CE[i, r, c] = kb[i, r, mn + c]
+            for q in range(mn):
+                a = kb[i, r, q]
+                if a != 0.0:
+                    for c in range(c1):
+                        CE[i, r, c] -= a * X[i, q, c]
+    return sign
+
+
+def transfer_matrices(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst, Ekk, T):
+    """Interval transfer matrices T_i = Bk_i - Ak_i Ac_i^{-1} Bc_i (N, n, n) into ``T`` (for C_i = -I);
+    False at a singular block or a non-finite entry."""
+    N, mn = aug.shape[0], aug.shape[1]
+    n = T.shape[1]
+    k = kb.shape[1] - n
+    c1 = n + k + 1
+    load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst)
+    for i in range(N):
+        for r in range(mn):
+            aug[i, r, mn + n + k] = 0.0
+        for r in range(n):
+            kb[i, r, mn + n + k] = 0.0
+    X = np.empty((N, mn, c1))
+    CE = np.empty((N, n, c1))
+    if not reduce_intervals(aug, kb[:, :n, :], Ekk, X, CE):
+        return False
+    for i in range(N):
+        for r in range(n):
+            for c in range(n):
+                v = CE[i, r, c]
+                if not np.isfinite(v):
+                    return False
+                T[i, r, c] = v
+    return True
+
+
+def condensed_solve(nz, rhs, extra, aug, kb, aug_src, aug_dst, kb_src, kb_dst, perm, ein_cols, e0_cols,
+                    ez_r, ez_c, ez_s, q_jac, growth_limit, Ekk, out, mono, det_sign):
+    """[J; extra] dx = rhs by condensation (module docstring). ``aug`` (N, mn, mn + n + k + 1) and ``kb``
+    (N, n + k, mn + 2 n + k + 1) are the solver's persistent work arrays (zero off the pattern).
+    Writes dx into ``out``, P_N into ``mono`` and into ``det_sign[0]`` the sign of det [J; extra] up
+    to the factors the caller knows (:meth:`CondensedSolver.determinant_sign`: the product of
+    the inner blocks' and of the (n + k) system's); returns the growth max_i |P_i|, or -1.0
+    when the caller must fall back (singular block, non-finite value, growth above ``growth_limit``)."""
+    N, mn = aug.shape[0], aug.shape[1]
+    n = mono.shape[0]
+    k = kb.shape[1] - n
+    nb = mn + n
+    nY = N * nb
+    c1 = n + k + 1
+    load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst)
+    for i in range(N):
+        for r in range(mn):
+            aug[i, r, mn + n + k] = -rhs[i * nb + perm[r]]
+        for r in range(n):
+            kb[i, r, mn + n + k] = -rhs[i * nb + mn + r]
+        for j in range(extra.shape[0]):
+            for r in range(mn):
+                kb[i, n + q_jac + j, r] = extra[j, ein_cols[i, r]]
+            for r in range(n):
+                kb[i, n + q_jac + j, mn + r] = extra[j, e0_cols[i, r]]
+    # 1-2. inner solves and the reduced maps
+    X = np.empty((N, mn, c1))
+    CE = np.empty((N, n + k, c1))
+    sign = reduce_intervals(aug, kb, Ekk, X, CE)
+    if sign == 0.0:
+        return -1.0
+    # 3. the recursion y_i = H_i [y_0; z; 1]
+    H = np.zeros((N + 1, n, c1))
+    for r in range(n):
+        H[0, r, r] = 1.0
+    growth = 1.0
+    for i in range(N):
+        for r in range(n):
+            for c in range(c1):
+                s = CE[i, r, c] if c >= n else 0.0
+                for q in range(n):
+                    s += CE[i, r, q] * H[i, q, c]
+                H[i + 1, r, c] = s
+                if c < n:
+                    a = abs(s)
+                    if not (a <= growth_limit):  # also catches nan
+                        return -1.0
+                    if a > growth:
+                        growth = a
+    # 4. periodicity and bordering rows, (n + k) dense
+    Ms = np.zeros((n + k, n + k))
+    b = np.zeros((n + k, 1))
+    for r in range(n):
+        for c in range(n + k):
+            Ms[r, c] = H[N, r, c]
+        Ms[r, r] -= 1.0
+        b[r, 0] = -H[N, r, n + k]
+    for e in range(k):
+        for c in range(n + k + 1):
+            s = 0.0
+            for i in range(N):
+                for q in range(n):
+                    s += CE[i, n + e, q] * H[i, q, c]
+            if c >= n:  # the reduced border columns and right-hand side: sum_i ER_i[:, n:]
+                for i in range(N):
+                    s += CE[i, n + e, c]
+            if c < n + k:
+                Ms[n + e, c] = s
+            else:
+                b[n + e, 0] = -s + rhs[nY + e]
+    for t in range(ez_s.shape[0]):
+        Ms[n + ez_r[t], n + ez_c[t]] += nz[ez_s[t]]
+    for j in range(extra.shape[0]):
+        for c in range(k):
+            Ms[n + q_jac + j, n + c] += extra[j, nY + c]
+    sm = lu_solve_inplace(Ms, b)
+    if sm == 0.0:
+        return -1.0
+    det_sign[0] = sign * sm
+    # mesh values, inner values, border unknowns
+    w = np.empty(c1)
+    for c in range(k):
+        w[n + c] = b[n + c, 0]
+        out[nY + c] = b[n + c, 0]
+    w[n + k] = 1.0
+    for i in range(N):
+        for r in range(n):
+            s = H[i, r, n + k]
+            for c in range(n + k):
+                s += H[i, r, c] * b[c, 0]
+            w[r] = s
+            out[i * nb + r] = s
+        for r in range(mn):
+            s = 0.0
+            for c in range(c1):
+                s += X[i, r, c] * w[c]
+            out[i * nb + n + perm[r]] = -s
+    for r in range(n):
+        for c in range(n):
+            mono[r, c] = H[N, r, c]
+    for t in range(out.shape[0]):
+        if not np.isfinite(out[t]):
+            return -1.0
+    return growth
+
+
+def compiled_kernels():
+    """(:func:`condensed_solve`, :func:`transfer_matrices`) compiled, their helpers compiled first:
+    numba resolves a helper through this module's globals, so each global is rebound to its
+    compiled version."""
+    globals()["lu_solve_inplace"] = compile_kernel(_PYTHON["lu_solve_inplace"])
+    for name in ("inner_solve", "load_nonzeros", "reduce_intervals"):
+        globals()[name] = compile_kernel(_PYTHON[name])
+    return compile_kernel(_PYTHON["condensed_solve"]), compile_kernel(_PYTHON["transfer_matrices"])
+
+
+#: the plain Python functions, before any rebinding
+_PYTHON = {f.__name__: f for f in (lu_solve_inplace, inner_solve, load_nonzeros, reduce_intervals, transfer_matrices,
+                                    condensed_solve)}

@@ -1,0 +1,84 @@
+"""The compiled (numba) and the pure-Python (numpy) paths of the collocation kernels: the same
+linear solves as scipy's sparse LU of the assembled matrix, the same determinant signs as an LU
+factorisation, the same residuals and Jacobians, the same transfer matrices, and the same
+branches, multipliers and special points (1e-12 relative) on the paper's kx family."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+import casquealer as cq
+from casquealer.core.errors import ParameterError
+from casquealer.core.kernels import compiled_kernels, kernel_path
+from casquealer.core.linear_solve import append_row, determinant_sign
+from casquealer.periodic.collocation.equations import CollocationEquations
+
+numba = pytest.importorskip("numba")
+
+
+def collocation_problem(monkeypatch, path, model, ntst):
+    """A collocation problem at the end of a short kx branch, its kernels on ``path``."""
+    monkeypatch.setenv("CASQUEALER_KERNELS", path)
+    hp = cq.hopf_points(model, "kx", (3, 40))[0]
+    br = cq.continue_collocation(model, "kx", start=hp, ntst=ntst, ncol=4, bounds=(3, 40), progress=False,
+                                 max_steps=15, stability=False)
+    prob = CollocationEquations(model, ntst, 4, param="kx").problem()
+    return prob, br.x[-1], br.datas[-1]
+
+
+@pytest.mark.parametrize("ntst", [7, 40])
+def test_condensed_solve_and_determinant_against_sparse_lu(monkeypatch, ntst):
+    prob, x, d = collocation_problem(monkeypatch, "compiled", cq.BrakeModel.paper("polynomial"), ntst)
+    cs = prob.condensed
+    assert cs.compiled and kernel_path().startswith("compiled")
+    _, J = prob.evaluate(x, d)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        row, rhs = rng.standard_normal(J.shape[1]), rng.standard_normal(J.shape[1])
+        ref = spla.spsolve(sp.csc_matrix(append_row(J, row)), rhs)
+        out = cs.solve(J.data, rhs, row)
+        assert cs.last_monodromy is not None  # the compiled recursion ran, no fallback
+        assert np.max(np.abs(out - ref)) <= 1e-10 * np.max(np.abs(ref))
+        assert cs.determinant_sign(J.data, row) == determinant_sign(append_row(J, row))
+
+
+def test_residual_jacobian_and_transfer_matrices_agree_between_paths(monkeypatch):
+    m = cq.BrakeModel.paper("polynomial")
+    fast, x, d = collocation_problem(monkeypatch, "compiled", m, 20)
+    monkeypatch.setenv("CASQUEALER_KERNELS", "python")
+    slow = CollocationEquations(cq.BrakeModel.paper("polynomial"), 20, 4, param="kx").problem()
+    assert not slow.condensed.compiled and fast.condensed.compiled
+    (r1, J1), (r2, J2) = fast.evaluate(x, d), slow.evaluate(x, d)
+    assert np.array_equal(r1, r2) and np.array_equal(J1.data, J2.data)  # the same sums in the same order
+    T1, T2 = fast.condensed.transfer_matrices(J1.data), slow.condensed.transfer_matrices(J2.data)
+    assert np.max(np.abs(T1 - T2)) <= 1e-12 * np.max(np.abs(T2))
+
+
+def test_branches_agree_between_paths(monkeypatch):
+    """The whole Fig. 6 kx family at N = 20 on both paths: points, multipliers, special points."""
+    runs = {}
+    for path in ("python", "compiled"):
+        monkeypatch.setenv("CASQUEALER_KERNELS", path)
+        m = cq.BrakeModel.paper("polynomial")
+        hp = cq.hopf_points(m, "kx", (3, 40))[0]
+        runs[path] = cq.continue_collocation(m, "kx", start=hp, ntst=20, ncol=4, bounds=(3, 40), progress=False)
+    a, b = runs["python"], runs["compiled"]
+    assert len(a) == len(b)
+    X, Y = np.array(a.x), np.array(b.x)
+    assert np.max(np.abs(X - Y)) <= 1e-12 * np.max(np.abs(X))
+    ma = np.array([np.sort(np.abs(q)) for q in a.multipliers])
+    mb = np.array([np.sort(np.abs(q)) for q in b.multipliers])
+    ok = np.isfinite(ma)
+    assert np.array_equal(ok, np.isfinite(mb)) and np.max(np.abs(ma[ok] - mb[ok])) <= 1e-9
+    assert [s.kind for s in a.special_points] == [s.kind for s in b.special_points]
+    va, vb = (np.array([s.value for s in br.special_points]) for br in (a, b))
+    assert np.max(np.abs(va - vb)) <= 1e-12 * np.max(np.abs(va))
+
+
+def test_kernel_choice_is_validated(monkeypatch):
+    monkeypatch.setenv("CASQUEALER_KERNELS", "fastest")
+    with pytest.raises(ParameterError, match="CASQUEALER_KERNELS"):
+        compiled_kernels()
+    monkeypatch.setenv("CASQUEALER_KERNELS", "python")
+    assert kernel_path() == "pure-python (numpy)"
