@@ -322,12 +322,6 @@ class CondensedSolver:
                             self._e0_cols, self._ez_r, self._ez_c, self._ez_s)]
         return self._kargs
 
-    def _kernel_ekk(self, nz: np.ndarray) -> np.ndarray:
-        """Ekk for the compiled kernels where the K-state elimination holds for these nonzeros, else 0 x 0."""
-        if self._Ekk is not None and np.array_equal(nz[self._kk_src], self._kk_val):
-            return self._Ekk
-        return np.zeros((0, 0))
-
     def _solve_compiled(self, nz: np.ndarray, rhs: np.ndarray, extra: np.ndarray) -> np.ndarray | None:
         """The recursion path of :meth:`solve` by the compiled kernel; None where the caller must take
         the numpy path (a singular block, growth above GROWTH_LIMIT)."""
@@ -335,9 +329,8 @@ class CondensedSolver:
         out = np.empty(self.ncol)
         mono = np.empty((self.n, self.n))
         det = np.zeros(1)
-        ekk = self._kernel_ekk(nz)
         growth = self._kernel(nz, rhs, np.ascontiguousarray(extra), self._aug, self._kb, *self._kernel_indices,
-                              self.q_jac, float(self.GROWTH_LIMIT), ekk, out, mono, det)
+                              self.q_jac, float(self.GROWTH_LIMIT), *self._kernel_kinematic, out, mono, det)
         self.last_monodromy, self.last_growth, self.last_det_sign = None, float("nan"), 0
         if growth < 0:
             return None
@@ -345,21 +338,25 @@ class CondensedSolver:
         # det [J; extra] = (-1)^(m n n N^2) det(Ckk)^N prod_i det(Schur_i) det(M_s): the interleaved
         # row and column blocks reordered (inner values first), the -I continuity blocks eliminated
         n, N, mn = self.n, self.N, self.m * self.n
-        sign = det[0] * (-1.0) ** ((mn * n * N * N) % 2)
-        if ekk.size:
-            sign *= self._ckk_sign ** N
-        self.last_det_sign = int(sign)
+        self.last_det_sign = int(det[0] * (-1.0) ** ((mn * n * N * N) % 2))
         return out
 
     @property
-    def _ckk_sign(self) -> float:
-        return float(np.linalg.slogdet(self._Ckk)[0])
+    def _kernel_kinematic(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(Ckk, Ekk, sign det Ckk) for the compiled kernels; 0 x 0 blocks without the elimination."""
+        if not hasattr(self, "_kkin"):
+            if self._Ekk is None:
+                self._kkin = (np.zeros((0, 0)), np.zeros((0, 0)), 1.0)
+            else:
+                self._kkin = (np.ascontiguousarray(self._Ckk), np.ascontiguousarray(self._Ekk),
+                              float(np.linalg.slogdet(self._Ckk)[0]))
+        return self._kkin
 
     def determinant_sign(self, nz: np.ndarray, extra_rows: np.ndarray) -> int | None:
         """Sign of det [J; extra_rows] from the condensation (the compiled path); None where it
         cannot tell (no compiled kernel, recursion unsafe): the caller then factorises the matrix."""
         nz = np.ascontiguousarray(nz, float)
-        if self._kernel is None or not self.recursion or not self._minus_identity_next(nz):
+        if self._kernel is None or not self.recursion:
             return None
         extra = np.atleast_2d(np.asarray(extra_rows, float))
         if self.q_jac + extra.shape[0] != self.k:
@@ -373,9 +370,9 @@ class CondensedSolver:
         unknowns (T, parameter) held fixed, dY_{i+1,0} = T_i dY_{i,0},
         T_i = -C_i^{-1} (Bk_i - Ak_i Ac_i^{-1} Bc_i)."""
         nz = np.ascontiguousarray(nz, float)
-        if self._transfer_kernel is not None and self._minus_identity_next(nz):
+        if self._transfer_kernel is not None:
             Tk = np.empty((self.N, self.n, self.n))
-            if self._transfer_kernel(nz, self._aug, self._kb, *self._kernel_indices[:4], self._kernel_ekk(nz), Tk):
+            if self._transfer_kernel(nz, self._aug, self._kb, *self._kernel_indices[:4], *self._kernel_kinematic[:2], Tk):
                 return Tk
         self._load(nz, None, None)
         _, C, Cn = self._reduce()
@@ -415,7 +412,7 @@ class CondensedSolver:
         if nz.shape != (self.nnz,):
             raise ValueError(f"expected {self.nnz} Jacobian nonzeros, got {nz.shape}")
         rhs = np.asarray(rhs, float)
-        if self._kernel is not None and self.recursion and self._minus_identity_next(nz):
+        if self._kernel is not None and self.recursion:
             out = self._solve_compiled(nz, rhs, extra)
             if out is not None:
                 return out

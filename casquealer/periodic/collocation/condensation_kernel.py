@@ -157,14 +157,42 @@ def reduce_intervals(aug, kb, Ekk, X, CE) -> float:
     return sign
 
 
-def transfer_matrices(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst, Ekk, T):
-    """Interval transfer matrices T_i = Bk_i - Ak_i Ac_i^{-1} Bc_i (N, n, n) into ``T`` (for C_i = -I);
-    False at a singular block or a non-finite entry."""
+def minus_identity_next(kb, n, k, mn):
+    """Whether every continuity block C_i (the coefficients of Y_{i+1,0}) is -I."""
+    o = mn + n + k + 1
+    for i in range(kb.shape[0]):
+        for r in range(n):
+            for c in range(n):
+                if kb[i, r, o + c] != (-1.0 if r == c else 0.0):
+                    return False
+    return True
+
+
+def kinematic_blocks(aug, Ckk):
+    """Whether the K block of every Ac_i is the constant Ckk (the kinematic elimination applies)."""
+    mK = Ckk.shape[0]
+    if mK == 0:
+        return False
+    for i in range(aug.shape[0]):
+        for r in range(mK):
+            for c in range(mK):
+                if aug[i, r, c] != Ckk[r, c]:
+                    return False
+    return True
+
+
+def transfer_matrices(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst, Ckk, Ekk, T):
+    """Interval transfer matrices T_i = Bk_i - Ak_i Ac_i^{-1} Bc_i (N, n, n) into ``T``; False where
+    the caller must take the numpy path (C_i not -I, a singular block, a non-finite entry)."""
     N, mn = aug.shape[0], aug.shape[1]
     n = T.shape[1]
     k = kb.shape[1] - n
     c1 = n + k + 1
     load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst)
+    if not minus_identity_next(kb, n, k, mn):
+        return False
+    if not kinematic_blocks(aug, Ckk):
+        Ekk = Ekk[:0, :0]
     for i in range(N):
         for r in range(mn):
             aug[i, r, mn + n + k] = 0.0
@@ -185,13 +213,15 @@ def transfer_matrices(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst, Ekk, T):
 
 
 def condensed_solve(nz, rhs, extra, aug, kb, aug_src, aug_dst, kb_src, kb_dst, perm, ein_cols, e0_cols,
-                    ez_r, ez_c, ez_s, q_jac, growth_limit, Ekk, out, mono, det_sign):
+                    ez_r, ez_c, ez_s, q_jac, growth_limit, Ckk, Ekk, ckk_sign, out, mono, det_sign):
     """[J; extra] dx = rhs by condensation (module docstring). ``aug`` (N, mn, mn + n + k + 1) and ``kb``
     (N, n + k, mn + 2 n + k + 1) are the solver's persistent work arrays (zero off the pattern).
-    Writes dx into ``out``, P_N into ``mono`` and into ``det_sign[0]`` the sign of det [J; extra] up
-    to the factors the caller knows (:meth:`CondensedSolver.determinant_sign`: the product of
-    the inner blocks' and of the (n + k) system's); returns the growth max_i |P_i|, or -1.0
-    when the caller must fall back (singular block, non-finite value, growth above ``growth_limit``)."""
+    The kinematic elimination (``Ckk``, its inverse ``Ekk``, sign(det Ckk); 0 x 0 without) is used
+    where every K block equals Ckk. Writes dx into ``out``, P_N into ``mono`` and into
+    ``det_sign[0]`` the sign of det [J; extra] up to the permutation factor the caller knows
+    (:meth:`CondensedSolver.determinant_sign`); returns the growth max_i |P_i|, or -1.0 when the
+    caller must fall back (C_i not -I, a singular block, a non-finite value, growth above
+    ``growth_limit``)."""
     N, mn = aug.shape[0], aug.shape[1]
     n = mono.shape[0]
     k = kb.shape[1] - n
@@ -199,6 +229,13 @@ def condensed_solve(nz, rhs, extra, aug, kb, aug_src, aug_dst, kb_src, kb_dst, p
     nY = N * nb
     c1 = n + k + 1
     load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst)
+    if not minus_identity_next(kb, n, k, mn):
+        return -1.0
+    sign = 1.0
+    if kinematic_blocks(aug, Ckk):
+        sign = ckk_sign ** N
+    else:
+        Ekk = Ekk[:0, :0]
     for i in range(N):
         for r in range(mn):
             aug[i, r, mn + n + k] = -rhs[i * nb + perm[r]]
@@ -212,7 +249,7 @@ def condensed_solve(nz, rhs, extra, aug, kb, aug_src, aug_dst, kb_src, kb_dst, p
     # 1-2. inner solves and the reduced maps
     X = np.empty((N, mn, c1))
     CE = np.empty((N, n + k, c1))
-    sign = reduce_intervals(aug, kb, Ekk, X, CE)
+    sign *= reduce_intervals(aug, kb, Ekk, X, CE)
     if sign == 0.0:
         return -1.0
     # 3. the recursion y_i = H_i [y_0; z; 1]
@@ -295,11 +332,11 @@ def compiled_kernels():
     numba resolves a helper through this module's globals, so each global is rebound to its
     compiled version."""
     globals()["lu_solve_inplace"] = compile_kernel(_PYTHON["lu_solve_inplace"])
-    for name in ("inner_solve", "load_nonzeros", "reduce_intervals"):
+    for name in ("inner_solve", "load_nonzeros", "reduce_intervals", "minus_identity_next", "kinematic_blocks"):
         globals()[name] = compile_kernel(_PYTHON[name])
     return compile_kernel(_PYTHON["condensed_solve"]), compile_kernel(_PYTHON["transfer_matrices"])
 
 
 #: the plain Python functions, before any rebinding
-_PYTHON = {f.__name__: f for f in (lu_solve_inplace, inner_solve, load_nonzeros, reduce_intervals, transfer_matrices,
-                                    condensed_solve)}
+_PYTHON = {f.__name__: f for f in (lu_solve_inplace, inner_solve, load_nonzeros, reduce_intervals, minus_identity_next,
+                                    kinematic_blocks, transfer_matrices, condensed_solve)}

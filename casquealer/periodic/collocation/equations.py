@@ -58,6 +58,7 @@ from casquealer.models.smoothing import project_sliders
 from casquealer.periodic.collocation.mesh import (
     adapt_mesh,
     check_mesh,
+    equidistributed_mesh,
     interval_defects,
     node_times,
     nodes_on_mesh,
@@ -384,7 +385,8 @@ class CollocationEquations(PeriodicEquations):
             state["dp"] = dp
             if dp_prev is None or dp * dp_prev <= 0:
                 return False
-            counts = np.histogram(adapt_mesh(self.orbit(x))[1:-1], bins=self.mesh)[0]
+            target = equidistributed_mesh(self.unpack(x)[0], self.mesh, self.tab)
+            counts = np.bincount(np.searchsorted(self.mesh, target[1:-1], side="right") - 1, minlength=self.ntst)
             return bool(counts.max() >= self.REMESH_CROWDING)
         return monitor
 

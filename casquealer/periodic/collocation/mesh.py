@@ -123,6 +123,11 @@ def adapt_mesh(orbit: PeriodicOrbit, ntst: int | None = None) -> np.ndarray:
     floor of 1e-3 of its mean so that flat parts keep some points).
     """
     Y, mesh, tab = orbit_nodes(orbit)
+    return equidistributed_mesh(Y, mesh, tab, ntst)
+
+
+def equidistributed_mesh(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable, ntst: int | None = None) -> np.ndarray:
+    """:func:`adapt_mesh` from the node values Y (N, m+1, n) on ``mesh`` directly."""
     N, m = Y.shape[0], tab.ncol
     ntst = N if ntst is None else int(ntst)
     h = np.diff(mesh)

@@ -9,6 +9,7 @@ import scipy.sparse as sp
 
 from casquealer.continuation.problem import CasadiResidual
 from casquealer.core.errors import ParameterError
+from casquealer.core.evaluation import BufferEvaluator
 from casquealer.core.matrix_products import ProductEigen, formed_product_eigenvalues
 from casquealer.periodic.collocation.condensation import CondensedSolver
 
@@ -59,6 +60,7 @@ class CollocationProblem(CasadiResidual):
         self._ipopt = None
         self._lazy: dict = {}
         self._mono: dict = {}
+        self._last_eval: tuple | None = None
         self._n_data = col.core.nY + len(col.core.param_names) - 1 + col.ntst  # Yref, p_other, h
 
     # -- the generic CasADi view, built on demand -------------------------------------------------
@@ -163,9 +165,16 @@ class CollocationProblem(CasadiResidual):
     def flow_at(self, x: np.ndarray) -> np.ndarray:
         """f(y(0)) of the orbit x: the direction along the orbit at tau = 0, the eigenvector of
         the trivial multiplier."""
-        sysx = self._col.system_at(x)
-        y0 = self._col.unpack(x)[0][0, 0]
-        return np.asarray(sysx.rhs(y0, sysx.param_vector()), float).ravel()
+        col = self._col
+        if not hasattr(self, "_flow_eval"):
+            self._flow_eval = BufferEvaluator(col.system.rhs)
+            self._flow_p = col.system.param_vector()
+        ev = self._flow_eval
+        ev.args[0][:] = np.asarray(x, float)[:self._n]  # y(0) = Y_{0,0}
+        ev.args[1][:] = self._flow_p
+        ev.args[1][col.param_k] = float(np.asarray(x).ravel()[-1])
+        ev._ev()
+        return ev.res[0].copy()
 
     def multipliers(self, J: sp.csc_matrix, flow: np.ndarray | None = None,
                     method: str = "auto") -> tuple[np.ndarray, ProductEigen]:
@@ -198,7 +207,15 @@ class CollocationProblem(CasadiResidual):
         return self._asm.residual(x, data)
 
     def evaluate(self, x: np.ndarray, data=None):
+        """(r, J) at x; the last evaluation is kept, so that evaluating the point a corrector just
+        converged to again (its multipliers, a test function) costs nothing."""
+        key = self._key(x, data)
+        last = self._last_eval
+        if (last is not None and last[0] == key and np.array_equal(last[1], x)
+                and np.array_equal(last[2], np.asarray(data, float).ravel())):
+            return last[3].copy(), last[4]
         r, Jnz = self._asm(x, data)
         J = self._asm.csc(1, Jnz)
-        J._cq_key = self._key(x, data)
+        J._cq_key = key
+        self._last_eval = (key, np.array(x, float), np.array(data, float).ravel(), r.copy(), J)
         return r, J
