@@ -317,9 +317,13 @@ class CondensedSolver:
     def _kernel_indices(self) -> list[np.ndarray]:
         """The index arrays of the compiled kernels, int64 and contiguous."""
         if not hasattr(self, "_kargs"):
+            N = self.N
+            per_a, per_k = self._aug[0].size, self._kb[0].size  # entries of one interval's blocks
+            a_ptr = np.searchsorted(self._aug_dst, np.arange(N + 1) * per_a)
+            k_ptr = np.searchsorted(self._kb_dst, np.arange(N + 1) * per_k)
             self._kargs = [np.ascontiguousarray(a, np.int64) for a in
-                           (self._aug_src, self._aug_dst, self._kb_src, self._kb_dst, self.perm, self._ein_cols,
-                            self._e0_cols, self._ez_r, self._ez_c, self._ez_s)]
+                           (self._aug_src, self._aug_dst % per_a, a_ptr, self._kb_src, self._kb_dst % per_k, k_ptr,
+                            self.perm, self._ein_cols, self._e0_cols, self._ez_r, self._ez_c, self._ez_s)]
         return self._kargs
 
     def _solve_compiled(self, nz: np.ndarray, rhs: np.ndarray, extra: np.ndarray) -> np.ndarray | None:
@@ -329,7 +333,7 @@ class CondensedSolver:
         out = np.empty(self.ncol)
         mono = np.empty((self.n, self.n))
         det = np.zeros(1)
-        growth = self._kernel(nz, rhs, np.ascontiguousarray(extra), self._aug, self._kb, *self._kernel_indices,
+        growth = self._kernel(nz, rhs, np.ascontiguousarray(extra), *self._kernel_indices,
                               self.q_jac, float(self.GROWTH_LIMIT), *self._kernel_kinematic, out, mono, det)
         self.last_monodromy, self.last_growth, self.last_det_sign = None, float("nan"), 0
         if growth < 0:
@@ -372,7 +376,7 @@ class CondensedSolver:
         nz = np.ascontiguousarray(nz, float)
         if self._transfer_kernel is not None:
             Tk = np.empty((self.N, self.n, self.n))
-            if self._transfer_kernel(nz, self._aug, self._kb, *self._kernel_indices[:4], *self._kernel_kinematic[:2], Tk):
+            if self._transfer_kernel(nz, *self._kernel_indices[:9], self.k, *self._kernel_kinematic[:2], Tk):
                 return Tk
         self._load(nz, None, None)
         _, C, Cn = self._reduce()

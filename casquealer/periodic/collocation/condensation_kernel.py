@@ -122,85 +122,82 @@ def inner_solve(aug_i, Ekk, X_i, A, P) -> float:
     return sign
 
 
-def load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst):
-    """Write the Jacobian nonzeros into the work arrays at their block positions."""
-    fa = aug.reshape(-1)
-    for t in range(aug_dst.shape[0]):
-        fa[aug_dst[t]] = nz[aug_src[t]]
-    fk = kb.reshape(-1)
-    for t in range(kb_dst.shape[0]):
-        fk[kb_dst[t]] = nz[kb_src[t]]
-
-
-def reduce_intervals(aug, kb, Ekk, X, CE) -> float:
-    """Inner solves X_i (:func:`inner_solve`) and the reduced maps CE_i = kb_i[:, mn:mn + c1] - kb_i[:, :mn] X_i
-    of every interval (continuity rows, then bordering rows). Returns the product of the signs
-    of :func:`inner_solve`, 0.0 at a singular block."""
-    N, mn = aug.shape[0], aug.shape[1]
-    c1 = X.shape[2]
-    A = np.empty((mn, mn))
-    P = np.empty((Ekk.shape[0], mn - Ekk.shape[0] + c1))
+def reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, kb_src, kb_loc,
+                     kb_ptr, Ckk, Ekk, ckk_sign, X, CE) -> float:
+    """Interval by interval (each loaded while it is in cache): the Jacobian nonzeros of the interval
+    written into zeroed blocks [Ac | Bc | Zc | -rc] and [Ak | Bk | Zk | -rk | C] (``rhs`` of length 0:
+    zero right-hand sides), the caller's bordering rows restricted to it, the checks C_i = -I and
+    (kinematic elimination) K block = Ckk, the inner solve X_i (:func:`inner_solve`) and the
+    reduced maps CE_i = kb_i[:, mn:mn + c1] - kb_i[:, :mn] X_i (continuity rows, then bordering
+    rows; CE may hold the continuity rows only). Returns the sign of prod_i det(Ac_i), 0.0 where
+    the caller must take the numpy path (C_i not -I, a singular block)."""
+    N, mn, c1 = X.shape[0], X.shape[1], X.shape[2]
+    n = e0_cols.shape[1]
+    k = c1 - n - 1
+    nb = mn + n
+    W = mn + c1
+    A = np.zeros((mn, W))
+    K = np.zeros((n + k, W + n))
+    Ak = np.empty((mn, mn))
+    mK = Ckk.shape[0]
+    P = np.empty((mK, mn - mK + c1))
+    rows = CE.shape[1]
     sign = 1.0
     for i in range(N):
-        si = inner_solve(aug[i], Ekk, X[i], A, P)
+        A[:, :] = 0.0
+        K[:, :] = 0.0
+        fa = A.reshape(-1)
+        for t in range(aug_ptr[i], aug_ptr[i + 1]):
+            fa[aug_loc[t]] = nz[aug_src[t]]
+        fk = K.reshape(-1)
+        for t in range(kb_ptr[i], kb_ptr[i + 1]):
+            fk[kb_loc[t]] = nz[kb_src[t]]
+        for r in range(n):
+            for c in range(n):
+                if K[r, W + c] != (-1.0 if r == c else 0.0):
+                    return 0.0
+        if rhs.shape[0] > 0:
+            for r in range(mn):
+                A[r, mn + n + k] = -rhs[i * nb + perm[r]]
+            for r in range(n):
+                K[r, mn + n + k] = -rhs[i * nb + mn + r]
+        for j in range(extra.shape[0]):
+            for r in range(mn):
+                K[n + q_jac + j, r] = extra[j, ein_cols[i, r]]
+            for r in range(n):
+                K[n + q_jac + j, mn + r] = extra[j, e0_cols[i, r]]
+        kin = mK > 0
+        for r in range(mK):
+            for c in range(mK):
+                if A[r, c] != Ckk[r, c]:
+                    kin = False
+        si = inner_solve(A, Ekk if kin else Ekk[:0, :0], X[i], Ak, P)
         if si == 0.0:
             return 0.0
-        sign *= si
-        for r in range(CE.shape[1]):
+        sign *= si * (ckk_sign if kin else 1.0)
+        for r in range(rows):
             for c in range(c1):
-                CE[i, r, c] = kb[i, r, mn + c]
+                CE[i, r, c] = K[r, mn + c]
             for q in range(mn):
-                a = kb[i, r, q]
+                a = K[r, q]
                 if a != 0.0:
                     for c in range(c1):
                         CE[i, r, c] -= a * X[i, q, c]
     return sign
 
 
-def minus_identity_next(kb, n, k, mn):
-    """Whether every continuity block C_i (the coefficients of Y_{i+1,0}) is -I."""
-    o = mn + n + k + 1
-    for i in range(kb.shape[0]):
-        for r in range(n):
-            for c in range(n):
-                if kb[i, r, o + c] != (-1.0 if r == c else 0.0):
-                    return False
-    return True
-
-
-def kinematic_blocks(aug, Ckk):
-    """Whether the K block of every Ac_i is the constant Ckk (the kinematic elimination applies)."""
-    mK = Ckk.shape[0]
-    if mK == 0:
-        return False
-    for i in range(aug.shape[0]):
-        for r in range(mK):
-            for c in range(mK):
-                if aug[i, r, c] != Ckk[r, c]:
-                    return False
-    return True
-
-
-def transfer_matrices(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst, Ckk, Ekk, T):
-    """Interval transfer matrices T_i = Bk_i - Ak_i Ac_i^{-1} Bc_i (N, n, n) into ``T``; False where
-    the caller must take the numpy path (C_i not -I, a singular block, a non-finite entry)."""
-    N, mn = aug.shape[0], aug.shape[1]
-    n = T.shape[1]
-    k = kb.shape[1] - n
+def transfer_matrices(nz, aug_src, aug_loc, aug_ptr, kb_src, kb_loc, kb_ptr, perm, ein_cols, e0_cols, k, Ckk, Ekk, T):
+    """Interval transfer matrices T_i = Bk_i - Ak_i Ac_i^{-1} Bc_i (N, n, n) into ``T`` (``k`` border
+    columns); False where the caller must take the numpy path (C_i not -I, a singular block, a
+    non-finite entry)."""
+    N, n = T.shape[0], T.shape[1]
+    mn = perm.shape[0]
     c1 = n + k + 1
-    load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst)
-    if not minus_identity_next(kb, n, k, mn):
-        return False
-    if not kinematic_blocks(aug, Ckk):
-        Ekk = Ekk[:0, :0]
-    for i in range(N):
-        for r in range(mn):
-            aug[i, r, mn + n + k] = 0.0
-        for r in range(n):
-            kb[i, r, mn + n + k] = 0.0
     X = np.empty((N, mn, c1))
     CE = np.empty((N, n, c1))
-    if not reduce_intervals(aug, kb[:, :n, :], Ekk, X, CE):
+    none = np.zeros(0)
+    if reduce_intervals(nz, none, np.zeros((0, 1)), 0, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, kb_src,
+                        kb_loc, kb_ptr, Ckk, Ekk, 1.0, X, CE) == 0.0:
         return False
     for i in range(N):
         for r in range(n):
@@ -212,44 +209,27 @@ def transfer_matrices(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst, Ckk, Ekk, T
     return True
 
 
-def condensed_solve(nz, rhs, extra, aug, kb, aug_src, aug_dst, kb_src, kb_dst, perm, ein_cols, e0_cols,
+def condensed_solve(nz, rhs, extra, aug_src, aug_loc, aug_ptr, kb_src, kb_loc, kb_ptr, perm, ein_cols, e0_cols,
                     ez_r, ez_c, ez_s, q_jac, growth_limit, Ckk, Ekk, ckk_sign, out, mono, det_sign):
-    """[J; extra] dx = rhs by condensation (module docstring). ``aug`` (N, mn, mn + n + k + 1) and ``kb``
-    (N, n + k, mn + 2 n + k + 1) are the solver's persistent work arrays (zero off the pattern).
-    The kinematic elimination (``Ckk``, its inverse ``Ekk``, sign(det Ckk); 0 x 0 without) is used
-    where every K block equals Ckk. Writes dx into ``out``, P_N into ``mono`` and into
-    ``det_sign[0]`` the sign of det [J; extra] up to the permutation factor the caller knows
+    """[J; extra] dx = rhs by condensation (module docstring), the nonzeros of interval i at
+    ``*_loc[*_ptr[i]:*_ptr[i + 1]]`` of its blocks (:func:`reduce_intervals`). The kinematic
+    elimination (``Ckk``, its inverse ``Ekk``, sign(det Ckk); 0 x 0 without) is used where the K
+    block equals Ckk. Writes dx into ``out``, P_N into ``mono`` and into ``det_sign[0]`` the sign
+    of det [J; extra] up to the permutation factor the caller knows
     (:meth:`CondensedSolver.determinant_sign`); returns the growth max_i |P_i|, or -1.0 when the
     caller must fall back (C_i not -I, a singular block, a non-finite value, growth above
     ``growth_limit``)."""
-    N, mn = aug.shape[0], aug.shape[1]
+    N, mn = ein_cols.shape[0], perm.shape[0]
     n = mono.shape[0]
-    k = kb.shape[1] - n
+    k = extra.shape[0] + q_jac
     nb = mn + n
     nY = N * nb
     c1 = n + k + 1
-    load_nonzeros(nz, aug, kb, aug_src, aug_dst, kb_src, kb_dst)
-    if not minus_identity_next(kb, n, k, mn):
-        return -1.0
-    sign = 1.0
-    if kinematic_blocks(aug, Ckk):
-        sign = ckk_sign ** N
-    else:
-        Ekk = Ekk[:0, :0]
-    for i in range(N):
-        for r in range(mn):
-            aug[i, r, mn + n + k] = -rhs[i * nb + perm[r]]
-        for r in range(n):
-            kb[i, r, mn + n + k] = -rhs[i * nb + mn + r]
-        for j in range(extra.shape[0]):
-            for r in range(mn):
-                kb[i, n + q_jac + j, r] = extra[j, ein_cols[i, r]]
-            for r in range(n):
-                kb[i, n + q_jac + j, mn + r] = extra[j, e0_cols[i, r]]
     # 1-2. inner solves and the reduced maps
     X = np.empty((N, mn, c1))
     CE = np.empty((N, n + k, c1))
-    sign *= reduce_intervals(aug, kb, Ekk, X, CE)
+    sign = reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, kb_src, kb_loc,
+                            kb_ptr, Ckk, Ekk, ckk_sign, X, CE)
     if sign == 0.0:
         return -1.0
     # 3. the recursion y_i = H_i [y_0; z; 1]
@@ -332,11 +312,10 @@ def compiled_kernels():
     numba resolves a helper through this module's globals, so each global is rebound to its
     compiled version."""
     globals()["lu_solve_inplace"] = compile_kernel(_PYTHON["lu_solve_inplace"])
-    for name in ("inner_solve", "load_nonzeros", "reduce_intervals", "minus_identity_next", "kinematic_blocks"):
+    for name in ("inner_solve", "reduce_intervals"):
         globals()[name] = compile_kernel(_PYTHON[name])
     return compile_kernel(_PYTHON["condensed_solve"]), compile_kernel(_PYTHON["transfer_matrices"])
 
 
 #: the plain Python functions, before any rebinding
-_PYTHON = {f.__name__: f for f in (lu_solve_inplace, inner_solve, load_nonzeros, reduce_intervals, minus_identity_next,
-                                    kinematic_blocks, transfer_matrices, condensed_solve)}
+_PYTHON = {f.__name__: f for f in (lu_solve_inplace, inner_solve, reduce_intervals, transfer_matrices, condensed_solve)}

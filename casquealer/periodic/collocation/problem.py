@@ -37,12 +37,14 @@ class CollocationProblem(CasadiResidual):
     product where this is safe and otherwise evaluates the Jacobian again and takes the
     multipliers from the transfer matrices (block periodic Schur form, never forming the
     product). The transfer matrices themselves are not cached: they are N times the size of M
-    (4096 entries x N n^2 doubles: about 94 MB at N = 80, n = 6), and a cached entry, coming from
-    a recursion with bounded growth, rarely needs them.
+    (N = 80: 80 times the cache's memory), and a cached entry, coming from a recursion with
+    bounded growth, rarely needs them.
     """
 
-    #: number of monodromy matrices kept (a few per continuation point)
-    MONODROMY_CACHE = 4096
+    #: memory for the cached monodromy matrices (a few per continuation point): at n = 6 about
+    #: 70 000 entries, so that the multipliers of a branch of tens of thousands of points are
+    #: never evaluated again (the cost per point stays flat in the branch's length)
+    MONODROMY_CACHE_BYTES = 64 * 2 ** 20
 
     def __init__(self, col):
         if col.param is None:
@@ -60,6 +62,8 @@ class CollocationProblem(CasadiResidual):
         self._ipopt = None
         self._lazy: dict = {}
         self._mono: dict = {}
+        #: entries of the monodromy cache: M (n x n), the fingerprint (32) and the growth, with the dict's overhead
+        self._mono_capacity = max(4096, self.MONODROMY_CACHE_BYTES // (8 * (col.core.n ** 2 + 33) + 400))
         self._last_eval: tuple | None = None
         self._n_data = col.core.nY + len(col.core.param_names) - 1 + col.ntst  # Yref, p_other, h
 
@@ -125,7 +129,7 @@ class CollocationProblem(CasadiResidual):
             if np.all(np.isfinite(dx)):
                 key = getattr(J, "_cq_key", None)
                 if key is not None and cs.last_monodromy is not None:
-                    if len(self._mono) >= self.MONODROMY_CACHE:
+                    if len(self._mono) >= self._mono_capacity:
                         self._mono.pop(next(iter(self._mono)))
                     self._mono[key] = (cs.last_monodromy, self._fingerprint(J.data), cs.last_growth)
                 return dx
