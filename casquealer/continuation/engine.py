@@ -31,7 +31,7 @@ from typing import Any, Callable
 import numpy as np
 
 from casquealer.continuation.corrector import correct, initial_tangent, null_tangent
-from casquealer.continuation.events import crossing_branch, locate_fold, returned_to_start, solve_at_param
+from casquealer.continuation.events import locate_fold, returned_to_start, solve_at_param, vertex_at_fold
 from casquealer.continuation.options import ContinuationOptions
 from casquealer.continuation.problem import CasadiResidual
 from casquealer.continuation.progress import Progress
@@ -261,7 +261,7 @@ class _CurveRun:
             sp_ = locate_fold(self.problem, self.data, x_k, t_k, x_new, t_new, ip, self.w, self.opt)
             if sp_ is not None:
                 sp_.index = len(self.X) - 1
-                if crossing_branch(self.problem, self.data, x_k, t_k, x_new, t_new, self.w):
+                if vertex_at_fold(self.problem, self.data, x_k, t_k, x_new, t_new, sp_, self.w, self.opt):
                     sp_.kind = "branch_point"
                     sp_.info["vertex"] = True
                     sp_.info["note"] = ("the curve turns where another branch crosses it (the vertex of a pitchfork): "

@@ -1,9 +1,17 @@
 """Events on a continued curve: folds (located by a secant on the tangent's parameter
-component), parameter bounds (the point on the bound solved exactly), the return to the start
-of a closed curve.
+component, the located point corrected to a tighter tolerance), parameter bounds (the point on
+the bound solved exactly), the return to the start of a closed curve.
+
+The fold's parameter value is more sensitive to the corrector's residual than an ordinary point:
+a residual r moves it by about kappa |r| with kappa = |psi|_1 / |psi . F_p| (psi the left null
+vector of F_x there), which for collocation grows with the number of mesh intervals (the rows are
+h-scaled differences, so a row residual r is an ODE defect r / h). The located point is therefore
+corrected once more to ``FOLD_TOL_FACTOR`` times the corrector tolerance.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -22,9 +30,14 @@ def returned_to_start(dist: float, d_prev: float | None, step: float, n_points: 
     return bool(max_dist > 10 * close_tol and near)
 
 
-def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):
+#: the located fold is corrected to this fraction of the corrector tolerance (module docstring)
+FOLD_TOL_FACTOR = 1e-3
+
+
+def _correct_on_arc(problem, data, x_base, t_base, s, w, opt, guess=None):
     c = t_base * w
-    x, st, J = correct(problem, data, x_base + s * t_base, c, float(np.dot(c, x_base)) + s, opt)
+    x_guess = x_base + s * t_base if guess is None else guess
+    x, st, J = correct(problem, data, x_guess, c, float(np.dot(c, x_base)) + s, opt)
     if not st["converged"]:
         return None, None, st
     if J is None:
@@ -33,12 +46,13 @@ def _correct_on_arc(problem, data, x_base, t_base, s, w, opt):
 
 
 def locate_fold(problem, data, x0, t0, x1, t1, ip, w, opt, max_iter: int = 30):
-    """Secant iteration on s -> t_p(s) along the arc from x0 (in direction t0) to the zero of t_p."""
+    """Secant iteration on s -> t_p(s) along the arc from x0 (in direction t0) to the zero of t_p;
+    the best point is then corrected to ``FOLD_TOL_FACTOR`` times the tolerance (module docstring)."""
     s1 = float(np.dot(t0 * w, x1 - x0))
     sa, fa = 0.0, t0[ip]
     sb, fb = s1, t1[ip]
     x_best, f_best = (x0, fa) if abs(fa) < abs(fb) else (x1, fb)
-    res_best = float("nan")
+    res_best, s_best = float("nan"), None
     for _ in range(max_iter):
         s = sb - fb * (sb - sa) / (fb - fa) if fb != fa else 0.5 * (sa + sb)
         if not (min(sa, sb) < s < max(sa, sb)):
@@ -48,13 +62,18 @@ def locate_fold(problem, data, x0, t0, x1, t1, ip, w, opt, max_iter: int = 30):
             break
         f = t[ip]
         if abs(f) < abs(f_best):
-            x_best, f_best, res_best = x, f, float(st["residual"])
+            x_best, f_best, res_best, s_best = x, f, float(st["residual"]), s
         if abs(f) < 1e-10 or abs(sb - sa) < 1e-13:
             break
         if np.sign(f) == np.sign(fa):
             sa, fa = s, f
         else:
             sb, fb = s, f
+    if s_best is not None:
+        tight = replace(opt, newton_tol=opt.newton_tol * FOLD_TOL_FACTOR)
+        x, t, st = _correct_on_arc(problem, data, x0, t0, s_best, w, tight, guess=x_best)
+        if x is not None and float(st["residual"]) <= res_best:
+            x_best, f_best, res_best = x, t[ip], float(st["residual"])
     return SpecialPoint("fold", float(x_best[ip]), -1, x_best, {"tangent_param_component": float(f_best)},
                         residual=res_best)
 
@@ -67,6 +86,31 @@ def crossing_branch(problem, data, x0, t0, x1, t1, w) -> bool:
         _, J = problem.evaluate(x, data)
         signs.append(determinant_sign(append_row(J, np.asarray(t) * w)))
     return signs[0] * signs[1] < 0
+
+
+def vertex_at_fold(problem, data, x0, t0, x1, t1, fold, w, opt, rel: float = 1e-2) -> bool:
+    """Whether a located fold is the vertex of a pitchfork (another branch crosses the curve at the
+    turn): det [F_x; t^T W] changes sign between the points at arclength -+ delta from the fold
+    along its own tangent (delta = ``rel`` times the step). A sign change between the step's ends
+    alone is not enough: the step may also hold a branch point away from the fold. Falls back to
+    the ends when the fold's tangent or a point next to it cannot be computed."""
+    if not crossing_branch(problem, data, x0, t0, x1, t1, w):
+        return False
+    xf = fold.x
+    delta = rel * abs(float(np.dot(t0 * w, x1 - x0)))
+    try:
+        _, Jf = problem.evaluate(xf, data)
+        tf = null_tangent(Jf, t0, w, problem)
+    except (np.linalg.LinAlgError, RuntimeError):
+        return True
+    near = []
+    for s in (-delta, delta):
+        x, t, _ = _correct_on_arc(problem, data, xf, tf, s, w, opt)
+        if x is None:
+            return True
+        near.append((x, t))
+    (xa, ta), (xb, tb) = near
+    return crossing_branch(problem, data, xa, ta, xb, tb, w)
 
 
 def solve_at_param(problem, data, x0, x1, ip, value, opt):
