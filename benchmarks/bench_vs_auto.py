@@ -56,21 +56,10 @@ AUTO_POINTS = auto07p.ONE_PASS_NMX_DSMAX_2
 
 
 def collocation_path() -> str:
-    """Which collocation kernel of casquealer runs: what ``casquealer.periodic.collocation``
-    reports through ``compiled_path()`` / ``kernel_path()`` or ``KERNEL_PATH`` /
-    ``COMPILED_PATH`` if it has one, else the pure-Python (numpy) path."""
-    import importlib
+    """Which path casquealer's collocation kernels run on (:func:`casquealer.core.kernels.kernel_path`)."""
+    from casquealer.core.kernels import kernel_path
 
-    col = importlib.import_module("casquealer.periodic.collocation")
-    for name in ("compiled_path", "kernel_path"):
-        f = getattr(col, name, None)
-        if callable(f):
-            return str(f())
-    for name in ("KERNEL_PATH", "COMPILED_PATH"):
-        v = getattr(col, name, None)
-        if v is not None:
-            return str(v)
-    return "pure-python (numpy)"
+    return kernel_path()
 
 
 def _load() -> list[float]:
