@@ -100,10 +100,19 @@ def derivative_estimate(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) 
     intervals: |P_{i+1} - P_i|_inf / ((h_i + h_{i+1}) / 2) at mesh point i+1 (periodically),
     averaged to the intervals (as AUTO estimates it)."""
     m = tab.ncol
-    h = np.diff(mesh)
-    P = np.einsum("k,ikn->in", tab.dm, Y) / h[:, None] ** m
-    jump = np.abs(np.roll(P, -1, axis=0) - P).max(axis=1) / (0.5 * (h + np.roll(h, -1)))  # at mesh point i+1
-    return 0.5 * (jump + np.roll(jump, 1))
+    h = mesh[1:] - mesh[:-1]
+    P = np.matmul(tab.dm, Y) / (h ** m)[:, None]
+    D = np.empty_like(P)  # P_{i+1} - P_i, periodically
+    np.subtract(P[1:], P[:-1], out=D[:-1])
+    np.subtract(P[0], P[-1], out=D[-1])
+    hh = np.empty_like(h)
+    np.add(h[:-1], h[1:], out=hh[:-1])
+    hh[-1] = h[-1] + h[0]
+    jump = np.abs(D).max(axis=1) / (0.5 * hh)  # at mesh point i+1
+    out = np.empty_like(jump)
+    np.add(jump[1:], jump[:-1], out=out[1:])
+    out[0] = jump[0] + jump[-1]
+    return 0.5 * out
 
 
 def interval_defects(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) -> np.ndarray:
