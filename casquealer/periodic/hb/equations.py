@@ -282,6 +282,18 @@ class HBEquations(PeriodicEquations):
         """Velocity samples q' = omega dq/dtheta, shape (n, n_dof)."""
         return omega * self.basis(n or self.n_time, derivative=True) @ self.coefficients(x)
 
+    def orbit_states(self, coeffs: np.ndarray, omega: float, theta: np.ndarray) -> np.ndarray:
+        """First-order states y = (q, q') of the HB orbit of the coefficients ``coeffs`` at the angles
+        ``theta`` (K,), shape (K, 2 n_dof): the Fourier series and omega times its d/dtheta (models
+        with internal joint states have no such closed form: NotImplementedError)."""
+        if self.model.n_states != 2 * self.layout.n_dof:
+            raise NotImplementedError("the states of an HB orbit need a model without internal joint states")
+        X = np.asarray(coeffs, float)[: self.layout.n_x].reshape(self.layout.n_coef, self.layout.n_dof)
+        th = np.asarray(theta, float)
+        q = fourier_basis(self.harmonics, self.constant, th) @ X
+        qd = float(omega) * (fourier_basis(self.harmonics, self.constant, th, derivative=True) @ X)
+        return np.hstack([q, qd])
+
     # -- symbolic residual -----------------------------------------------------------------------
     def joint_force_coefficients(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:
         """Fourier coefficients (n_coef, n_joints) of the joint forces for coefficients X (n_coef x

@@ -26,13 +26,13 @@ every omega; a branch from a Hopf point is therefore started with an amplitude f
 :class:`~casquealer.periodic.hb.equations.HBEquations`.
 
 Stability. Floquet multipliers from the monodromy of Phi' = J(y_HB(t)) Phi along the HB orbit
-(CVODES, J the exact Jacobian of f on the Fourier series), and alongside from Hill's method
+(J the exact Jacobian of f on the Fourier series; Gauss-Legendre steps by default, CVODES as the
+reference: :mod:`casquealer.periodic.hb.monodromy`), and alongside from Hill's method
 (:func:`hill_exponents_first_order`): the Floquet exponents are the eigenvalues of the Hill
 matrix -dR/dX at fixed omega on the complete harmonic set 0..H_hill, of which the physical ones
-are those whose eigenvectors are most concentrated on the low harmonics (Lazarus & Thomas, "A
-harmonic-based method for computing the stability of periodic solutions of dynamical systems",
-C. R. Mecanique 338, 2010; the eigenvector criterion of Guillot, Lazarus, Thomas, Vergez &
-Cochelin, J. Comput. Phys. 416, 2020).
+are those whose eigenvectors are most concentrated on the low harmonics
+(:mod:`casquealer.periodic.hb.hill`; Lazarus & Thomas, C. R. Mecanique 338, 2010; the eigenvector
+criterion of Guillot, Lazarus, Thomas, Vergez & Cochelin, J. Comput. Phys. 416, 2020).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ from casquealer.core.system import System
 from casquealer.equilibria.equilibrium import equilibrium_inside
 from casquealer.periodic.branches import on_equilibrium
 from casquealer.periodic.discretisation import PeriodicEquations
-from casquealer.periodic.floquet import FloquetResult, max_nontrivial_abs
+from casquealer.periodic.floquet import FloquetResult
 from casquealer.periodic.hb.equations import (
     coefficients_from_samples,
     default_n_time,
@@ -59,8 +59,9 @@ from casquealer.periodic.hb.equations import (
     fourier_basis,
     phase_normalised,
 )
-from casquealer.periodic.hb.hill import sort_by_modulus
-from casquealer.periodic.hb.stability import HBFloquet, hb_stability_meta
+from casquealer.periodic.hb.hill import hill_exponents_from_samples, hill_order, hill_sample_count
+from casquealer.periodic.hb.monodromy import orbit_jacobians
+from casquealer.periodic.hb.stability import HBFloquet, hb_orbit_floquet, hb_stability_meta, point_details
 from casquealer.periodic.measures import N_MEASURE, signal_measures
 from casquealer.periodic.orbit import PeriodicOrbit
 
@@ -178,6 +179,12 @@ class FirstOrderHBEquations(PeriodicEquations):
         n = n or self.n_time
         th = 2 * np.pi * np.arange(n) / n
         return th, fourier_basis(self.harmonics, True, th) @ self.coefficients(x)
+
+    def orbit_states(self, coeffs: np.ndarray, omega: float, theta: np.ndarray) -> np.ndarray:
+        """States y of the HB orbit of the coefficients ``coeffs`` at the angles ``theta`` (K,), shape
+        (K, n_states): the Fourier series (``omega`` unused: the states are the series themselves)."""
+        X = np.asarray(coeffs, float)[: self.n_x].reshape(self.n_coef, self.n)
+        return fourier_basis(self.harmonics, True, np.asarray(theta, float)) @ X
 
     # -- symbolic residual ---------------------------------------------------------------------
     def balance(self, X: ca.MX | ca.SX, omega: ca.MX | ca.SX, p: ca.MX | ca.SX) -> ca.MX | ca.SX:
@@ -409,39 +416,14 @@ class FirstOrderHBEquations(PeriodicEquations):
 
 # -- Hill's method ------------------------------------------------------------------------------------
 def hill_exponents_first_order(hb: FirstOrderHBEquations, x: np.ndarray, n_harmonics: int | None = None) -> np.ndarray:
-    """Floquet exponents of the HB solution x by Hill's method.
-
-    A perturbation e^{lambda t} v(theta) of the orbit, v a Fourier series on the complete set
-    0..H_hill, solves v' = (J(t) - lambda) v, i.e. in coefficients
-
-        (omega D - P J E) V = -lambda V,
-
-    the Jacobian dR/dX of the HB residual at fixed omega: the exponents are the eigenvalues of
-    -dR/dX. Each physical exponent appears once per harmonic, shifted by i k omega, with its
-    eigenvector shifted by k harmonics; the n_states kept are those whose eigenvectors are most
-    concentrated on the low harmonics: the smallest |mean signed harmonic| sum_k k |v_k|^2 /
-    sum_k |v_k|^2 of their complex-exponential content v_k, k = -H..H (the unshifted copy is
-    centred on k = 0). ``n_harmonics`` is H_hill (default: the solution's highest harmonic + 4).
-    A negative real multiplier (period doubling) has two copies equally far from the centre,
-    lambda and lambda - i omega (Im = +- omega / 2): both may be kept, in place of another exponent;
-    the verdict of the branches comes from the monodromy (:func:`first_order_hb_floquet`).
-    """
-    H = int(n_harmonics or max(hb.harmonics) + 4)
-    n_time = max(hb.n_time, default_n_time(range(1, H + 1)))
-    key = ("hill_hb_first_order", H, n_time)
-    cache = hb.model.structure_cache
-    if key not in cache:
-        cache[key] = FirstOrderHBEquations(hb.model, range(1, H + 1), n_time=n_time)
-    full = cache[key]
-    xf = np.concatenate([full.embed_coefficients(x, hb), x[-2:]])
-    lam, V = np.linalg.eig(-full.coefficient_jacobian(xf, hb.params_at(x)))
-    W = V.reshape(full.n_coef, hb.n, len(lam))                 # eigenvector i: W[:, :, i] (coefficient, state)
-    a, b = W[1::2], W[2::2]
-    w_pos = np.sum(np.abs(a - 1j * b) ** 2, axis=1)           # (H, m): 4 |e^{+i k theta} content|^2
-    w_neg = np.sum(np.abs(a + 1j * b) ** 2, axis=1)           # e^{-i k theta}
-    total = 4 * np.sum(np.abs(W[0]) ** 2, axis=0) + np.sum(w_pos + w_neg, axis=0)
-    centre = np.abs(np.arange(1, H + 1) @ (w_pos - w_neg)) / np.maximum(total, 1e-300)
-    return lam[np.argsort(centre, kind="stable")[:hb.n]]
+    """Floquet exponents of the HB solution x by Hill's method
+    (:func:`~casquealer.periodic.hb.hill.hill_exponents_from_samples`): the eigenvalues of the Hill
+    matrix -dR/dX at fixed omega on the complete set 0..H_hill (``n_harmonics``, default the
+    solution's highest harmonic + 4), the n_states physical ones chosen by their eigenvectors."""
+    H = hill_order(hb.harmonics, n_harmonics)
+    n = hill_sample_count(hb.n_time, H)
+    J = orbit_jacobians(hb, hb.model, x[:hb.n_x], float(x[-2]), hb.params_at(x), np.arange(n) / n)
+    return hill_exponents_from_samples(J, float(x[-2]), H)
 
 
 # -- the monodromy along the HB orbit ---------------------------------------------------------------
@@ -479,30 +461,26 @@ def monodromy_first_order(hb: FirstOrderHBEquations, x: np.ndarray, rtol: float 
     return np.asarray(out["xf"]).reshape(n, n, order="F")
 
 
-def first_order_hb_floquet(hb: FirstOrderHBEquations, x: np.ndarray, tol: float = 1e-3) -> HBFloquet:
-    """Floquet multipliers of the HB point x by the monodromy along the HB orbit (the verdict) and by
-    Hill's method (alongside); ``agree`` as in :func:`~casquealer.periodic.hb.stability.hb_floquet`:
-    the largest nontrivial |mu| of both within ``tol`` and the same side of the unit circle."""
-    T = 2 * np.pi / float(x[-2])
-    res = FloquetResult.from_monodromy(monodromy_first_order(hb, x), "monodromy along the HB orbit")
-    hill = sort_by_modulus(np.exp(hill_exponents_first_order(hb, x) * T))
-    a_m, a_h = res.max_nontrivial_abs, max_nontrivial_abs(hill)
-    agree = abs(a_m - a_h) <= tol * max(1.0, a_m) and (a_h < 1.0) == (a_m < 1.0)
-    return HBFloquet(res, hill, bool(agree),
-                     {"max_nontrivial_monodromy": a_m, "max_nontrivial_hill": a_h, "uncertain": res.marginal})
+def first_order_hb_floquet(hb: FirstOrderHBEquations, x: np.ndarray, tol: float = 1e-3,
+                           method: str = "gauss") -> HBFloquet:
+    """Floquet multipliers of the HB point x by the monodromy along the HB orbit (the verdict;
+    ``method`` ``"gauss"`` or the CVODES reference ``"cvodes"``) and by Hill's method (alongside),
+    compared (:func:`~casquealer.periodic.hb.stability.hb_orbit_floquet`)."""
+    return hb_orbit_floquet(hb, hb.model, x[:hb.n_x], float(x[-2]), hb.params_at(x), method,
+                            lambda: monodromy_first_order(hb, x), tol)
 
 
-def first_order_point_floquet(hb: FirstOrderHBEquations, x: np.ndarray) -> FloquetResult:
+def first_order_point_floquet(hb: FirstOrderHBEquations, x: np.ndarray, method: str = "gauss") -> FloquetResult:
     """Floquet multipliers of one HB point of a first-order system (:func:`first_order_hb_floquet`),
-    Hill's multipliers and their agreement in ``details``."""
-    f = first_order_hb_floquet(hb, x)
-    f.result.details.update(hill=f.hill, agree=f.agree)
-    return f.result
+    Hill's multipliers, their agreement and the Gauss scheme's steps in ``details``."""
+    return point_details(first_order_hb_floquet(hb, x, method=method))
 
 
-def first_order_stability_results(branch: Branch, hb: FirstOrderHBEquations) -> tuple[list, dict]:
+def first_order_stability_results(branch: Branch, hb: FirstOrderHBEquations,
+                                  method: str = "gauss") -> tuple[list, dict]:
     """(FloquetResult or None per point, stability metadata) of an HB branch of a first-order
     system, in the form of :func:`~casquealer.periodic.hb.stability.hb_stability_results`."""
     t0 = time.perf_counter()
-    results = [None if on_equilibrium(branch, i) else first_order_point_floquet(hb, x) for i, x in enumerate(branch.x)]
+    results = [None if on_equilibrium(branch, i) else first_order_point_floquet(hb, x, method)
+               for i, x in enumerate(branch.x)]
     return results, hb_stability_meta(results, hb.n, time.perf_counter() - t0, False)

@@ -1,100 +1,114 @@
 """Floquet exponents of harmonic-balance solutions by Hill's method.
 
-Perturb the orbit by e^{lambda t} sum_k (a_k cos k w t + b_k sin k w t) over the complete
-harmonic set k = 0..H_hill and linearise eq. (3); with E, P the inverse and forward DFT
-matrices of the AFT,
+A perturbation e^{lambda t} v(theta), theta = omega t, of the HB orbit y_HB solves the variational
+equation when omega dv/dtheta + lambda v = J(y_HB(t)) v. With v a Fourier series on the complete
+harmonic set 0..H (``H = n_harmonics``, default the solution's highest harmonic + 4) and the
+product J v projected by the AFT (E, P: inverse and forward DFT on uniform samples) this is the
+eigenvalue problem of the Hill matrix
 
-    (lambda^2 D2 + lambda D1 + D0) v = 0,
-    D0 = dR/dX (the HB Jacobian on 0..H_hill),  D2 = P (M) E = blockdiag(M),
-    D1 = P [2 w M d/dtheta + C + df_nl/dq'(t)] E,
+    Hill = (P (x) I) blockdiag(J(y_HB(theta_k))) (E (x) I) - omega (D (x) I),
 
-solved through its companion linearisation. Each physical Floquet exponent appears once per
-harmonic shifted by i k w; the rule used here (Lazarus & Thomas, "A harmonic-based method for
-computing the stability of periodic solutions of dynamical systems", 2010) keeps the 2 n_dof
-exponents with the smallest |Im lambda|, i.e. those whose imaginary part lies in the central
-band [-w/2, w/2]. Multipliers exp(lambda T).
+(D the derivative matrix of the coefficients; for a first-order system Hill = -dR/dX of the HB
+residual at fixed omega). A mechanical model enters in its first-order form y = (q, q'): since
+dq/dt = q' is linear and exactly represented, its exponents are those of the second-order
+quadratic eigenvalue problem (lambda^2 M + lambda D1 + D0) v = 0 of Lazarus & Thomas. Only the
+Jacobian samples are needed, the ones the Gauss monodromy is evaluated with
+(:func:`~casquealer.periodic.hb.monodromy.gauss_floquet`, same mapped call).
+
+Which exponents are physical. Each exponent appears once per harmonic, shifted by i k omega,
+with its eigenvector shifted by k harmonics. Kept: the n_states exponents whose eigenvectors are
+the most concentrated on the low harmonics -- the smallest |mean signed harmonic|
+sum_k k |v_k|^2 / sum_k |v_k|^2 of their complex-exponential content v_k, k = -H..H (the
+unshifted copy is centred on k = 0; the eigenvector criterion of Guillot, Lazarus, Thomas,
+Vergez & Cochelin, "A purely frequency based Floquet-Hill formulation for the efficient
+stability computation of periodic solutions of ODE systems", J. Comput. Phys. 416, 2020). It
+replaces the central-band rule (smallest |Im lambda|, Lazarus & Thomas, C. R. Mecanique 338,
+2010), which picks spurious copies when the truncation errors of the outer harmonics reach the
+band. A candidate that is a shifted copy of one kept already (lambda_i = lambda_j + i k omega,
+k != 0, to ``COPY_TOL`` omega: a negative real multiplier has two copies equally centred, at Im
+= +- omega / 2, equal only to the truncation error) is skipped; two genuine multipliers that
+close (a relative distance below about 2 pi ``COPY_TOL``) are then reported as one, twice.
+
+Half-period symmetry. When J(t + T/2) = J(t) on the samples (an orbit with odd harmonics only of
+an odd system, as the paper's HB {1} and {1, 3, 5}), the Hill matrix couples even harmonics with
+even ones and odd with odd: it is solved as its two blocks, on 0, 2, 4, ... and on 1, 3, 5, ...
+(the same exponents at a quarter of the cost), the candidates of both pooled and chosen by the
+same criterion (the trivial exponent, whose eigenvector dy/dt has odd harmonics only, is central
+in the odd block; the others may be central in either).
 """
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
-from casquealer.core.system import ParamSymbols
-from casquealer.models.mechanical import MechanicalModel
-from casquealer.periodic.hb.equations import HBEquations
+from casquealer.periodic.hb.equations import default_n_time, derivative_matrix, dft_matrices
+
+#: relative size of |J(t + T/2) - J(t)| on the samples below which the half-period reduction is used
+HALF_PERIOD_TOL = 1e-12
+#: distance (relative to omega) below which an exponent counts as a shifted copy of another
+COPY_TOL = 1e-4
 
 
 def sort_by_modulus(m: np.ndarray) -> np.ndarray:
     return m[np.argsort(-np.abs(m), kind="stable")]
 
 
-def _hill_matrices(hb: HBEquations, model: MechanicalModel) -> ca.Function:
-    """CasADi function (X_full, omega, p) -> (D0, D1, D2) for the complete set 0..H."""
-    key = ("hill", hb.harmonics, hb.n_time)
-    cache = model.structure_cache
-    if key in cache:
-        return cache[key]
-    L = hb.layout
-    c = ca.SX.sym("c", L.n_x)
-    w = ca.SX.sym("w")
-    p = ca.SX.sym("p", len(model.param_names))
-    X = ca.reshape(c, L.n_dof, L.n_coef).T
-    R = hb.balance(X, w, p)
-    D0 = ca.jacobian(R, c)
-    M, C, K, fext, A = model.matrices(p)
-    E, Ed, P = ca.DM(hb.E), ca.DM(hb.Ed), ca.DM(hb.P)
-    Q = ca.mtimes(E, X)
-    Qd = w * ca.mtimes(Ed, X)
-    U, Ud = ca.mtimes(Q, A), ca.mtimes(Qd, A)
-    n_j = len(model.attachments)
-    N = hb.n_time
-    # dF/du' at each sample, per joint (diagonal in time for memoryless joints)
-    us, uds = ca.SX.sym("u", N), ca.SX.sym("ud", N)
-    dFdud_of = [ca.Function("dF", [us, uds, p], [ca.jacobian(att.joint.periodic_force(us, uds, ParamSymbols(
-        model.param_names, p)), uds)]) for att in model.attachments]
-    n = L.n_dof
-    # D1 acting on a perturbation coefficient vector v (same layout as c)
-    v = ca.SX.sym("v", L.n_x)
-    V = ca.reshape(v, L.n_dof, L.n_coef).T
-    dQ = ca.mtimes(E, V)           # perturbation samples
-    dQd_theta = ca.mtimes(Ed, V)   # d/dtheta of the perturbation samples
-    lin_vel = ca.mtimes(dQ, C.T)   # C delta q  (times lambda)
-    acc = 2 * w * ca.mtimes(dQd_theta, M.T)
-    damp_nl = ca.SX.zeros(N, n)
-    for j in range(n_j):
-        dFdud = dFdud_of[j](U[:, j], Ud[:, j], p)
-        dU = ca.mtimes(dQ, A[:, j])
-        damp_nl = damp_nl + ca.mtimes(ca.mtimes(dFdud, dU), A[:, j].T)
-    term = ca.mtimes(P, acc + lin_vel + damp_nl)   # (n_coef, n_dof)
-    D1 = ca.jacobian(ca.reshape(term.T, -1, 1), v)
-    term2 = ca.mtimes(P, ca.mtimes(dQ, M.T))
-    D2 = ca.jacobian(ca.reshape(term2.T, -1, 1), v)
-    f = ca.Function("hill", [c, w, p], [D0, D1, D2])
-    cache[key] = f
-    return f
+def hill_order(harmonics, n_harmonics: int | None = None) -> int:
+    """H of the complete set 0..H of Hill's method: ``n_harmonics``, default max(harmonics) + 4."""
+    return int(n_harmonics or max(harmonics) + 4)
 
 
-def hill_exponents(hb: HBEquations, coeffs: np.ndarray, omega: float, model: MechanicalModel | None = None,
-                   n_harmonics: int | None = None) -> np.ndarray:
-    """Floquet exponents of an HB solution by Hill's method (see module docstring).
+def hill_sample_count(n_time: int, H: int) -> int:
+    """Uniform samples of J for Hill's method on 0..H: at least the HB's ``n_time`` and the AFT
+    default for the complete set (:func:`~casquealer.periodic.hb.equations.default_n_time`)."""
+    return max(int(n_time), default_n_time(range(1, H + 1)))
 
-    ``n_harmonics`` is H_hill (default: the solution's highest harmonic + 4); the
-    complete set 0..H_hill is used whatever harmonics the solution has.
-    """
-    model = model or hb.model
-    H = n_harmonics or max(hb.harmonics) + 4
-    key = ("hill_hb", H, max(hb.n_time, 8 * H))  # the complete-set discretisation, once per structure
-    cache = model.structure_cache
-    if key not in cache:
-        cache[key] = HBEquations(model, range(0, H + 1), constant=True, n_time=key[2])
-    full = cache[key]
-    c = full.embed_coefficients(coeffs, hb)
-    D0, D1, D2 = (np.asarray(ca.densify(m)) for m in _hill_matrices(full, model)(c, omega, model.param_vector()))
-    m = D0.shape[0]
-    D2inv = np.linalg.inv(D2)
-    comp = np.block([[np.zeros((m, m)), np.eye(m)], [-D2inv @ D0, -D2inv @ D1]])
-    lam = np.linalg.eigvals(comp)
-    n_phys = 2 * model.n_dof
-    keep = np.argsort(np.abs(lam.imag), kind="stable")[:n_phys]
-    return lam[keep]
+
+def hill_exponents_from_samples(J: np.ndarray, omega: float, H: int) -> np.ndarray:
+    """Floquet exponents (n,) by Hill's method on the complete set 0..H from J(y_HB(theta_k)) (N,
+    n, n) on N uniform samples theta_k = 2 pi k / N of one period (module docstring)."""
+    J = np.asarray(J, float)
+    N, n = J.shape[0], J.shape[1]
+    w, H = float(omega), int(H)
+    half = N % 2 == 0 and bool(np.max(np.abs(J[: N // 2] - J[N // 2:]))
+                               <= HALF_PERIOD_TOL * max(1.0, float(np.max(np.abs(J)))))
+    blocks = ([(list(range(2, H + 1, 2)), True), (list(range(1, H + 1, 2)), False)] if half
+              else [(list(range(1, H + 1)), True)])
+    lams, centres = [], []
+    for hs, constant in blocks:
+        lam, centre = _hill_block(J, w, hs, constant)
+        lams.append(lam)
+        centres.append(centre)
+    lam, centre = np.concatenate(lams), np.concatenate(centres)
+    kept: list[int] = []
+    for i in np.argsort(centre, kind="stable"):
+        if any(_is_copy(lam[i], lam[j], w) for j in kept):
+            continue
+        kept.append(int(i))
+        if len(kept) == n:
+            break
+    return lam[kept]
+
+
+def _hill_block(J: np.ndarray, omega: float, hs: list[int], constant: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of the Hill matrix on the basis (1 if ``constant``), cos h theta, sin h theta (h in
+    ``hs``), and the |mean signed harmonic| of each eigenvector (module docstring)."""
+    N, n = J.shape[0], J.shape[1]
+    E, _, P = dft_matrices(hs, constant, N)
+    m = E.shape[1]
+    W = (J[:, :, :, None] * E[:, None, None, :]).reshape(N, -1)            # J_k[s, t] E[k, l]
+    PJE = (P @ W).reshape(m, n, n, m).transpose(0, 1, 3, 2).reshape(m * n, m * n)
+    lam, V = np.linalg.eig(PJE - omega * np.kron(derivative_matrix(hs, constant), np.eye(n)))
+    Vc = V.reshape(m, n, len(lam))                 # eigenvector i: Vc[:, :, i] (coefficient, state)
+    j0 = 1 if constant else 0
+    a, b = Vc[j0::2][: len(hs)], Vc[j0 + 1::2][: len(hs)]
+    w_pos = np.sum(np.abs(a - 1j * b) ** 2, axis=1)           # (len(hs), m n): 4 |e^{+i h theta} content|^2
+    w_neg = np.sum(np.abs(a + 1j * b) ** 2, axis=1)           # e^{-i h theta}
+    total = np.sum(w_pos + w_neg, axis=0) + (4 * np.sum(np.abs(Vc[0]) ** 2, axis=0) if constant else 0.0)
+    return lam, np.abs(np.asarray(hs, float) @ (w_pos - w_neg)) / np.maximum(total, 1e-300)
+
+
+def _is_copy(a: complex, b: complex, omega: float) -> bool:
+    """a = b + i k omega for an integer k != 0, to COPY_TOL omega (module docstring)."""
+    k = round((a.imag - b.imag) / omega)
+    return k != 0 and abs(a - b - 1j * k * omega) <= COPY_TOL * omega

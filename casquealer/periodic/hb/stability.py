@@ -7,26 +7,36 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from casquealer.continuation.branch import Branch
 from casquealer.core import interrupt
-from casquealer.core.errors import CasquealerError
+from casquealer.core.errors import CasquealerError, ParameterError
+from casquealer.core.system import System
 from casquealer.models.joints.elasto_slip import slider_positions
 from casquealer.models.mechanical import MechanicalModel
 from casquealer.periodic.branches import attach_stability, on_equilibrium
 from casquealer.periodic.floquet import FloquetResult, max_nontrivial_abs
 from casquealer.periodic.hb.equations import HBEquations
-from casquealer.periodic.hb.hill import hill_exponents, sort_by_modulus
-from casquealer.periodic.hb.monodromy import monodromy_along_hb_orbit
+from casquealer.periodic.hb.hill import hill_exponents_from_samples, hill_order, hill_sample_count, sort_by_modulus
+from casquealer.periodic.hb.monodromy import (
+    GAUSS_STAGES,
+    MONODROMY_METHODS,
+    OrbitSampler,
+    gauss_floquet,
+    monodromy_along_hb_orbit,
+    orbit_jacobians,
+)
 from casquealer.periodic.monodromy import floquet_multipliers
 from casquealer.periodic.orbit_solver import periodic_orbit
 from casquealer.periodic.shooting.event_orbit import event_driven_orbit
 
 #: collocation intervals of the orbit that decides an HB point its own multipliers cannot
 REFINE_NTST = 40
+#: Gauss monodromy error estimate above which the multipliers are not trusted
+GAUSS_TRUST = 1e-6
 
 
 @dataclass
@@ -68,48 +78,89 @@ class HBFloquet:
         return self.result.max_nontrivial_abs
 
 
-def hb_floquet(hb: HBEquations, coeffs: np.ndarray, omega: float, model: MechanicalModel | None = None,
-               tol: float = 1e-3) -> HBFloquet:
-    """Floquet multipliers of an HB point by monodromy along the HB orbit and by Hill's method.
+def hb_orbit_floquet(hb: OrbitSampler, system: System, coeffs: np.ndarray, omega: float, pv: np.ndarray,
+                     method: str = "gauss", cvodes: Callable[[], np.ndarray] | None = None, tol: float = 1e-3,
+                     n_harmonics: int | None = None) -> HBFloquet:
+    """Floquet multipliers of the HB orbit ``coeffs`` (frequency ``omega``) of ``system`` at the
+    parameters ``pv``, by the monodromy along the HB orbit and by Hill's method, compared.
 
-    ``model`` is the model at the point's parameters (default ``hb.model``). Stability is taken
-    from the monodromy multipliers: every multiplier but the one closest to 1 inside the unit
-    circle by a margin tied to the trivial multiplier's error (the HB truncation indicator);
-    ``info["uncertain"]`` flags a point inside that margin (marginal: undecidable at this
-    accuracy, add harmonics).
+    ``method``: ``"gauss"`` (default; :func:`~casquealer.periodic.hb.monodromy.gauss_floquet`, J at
+    the Gauss nodes and at Hill's uniform samples in one mapped call) or ``"cvodes"`` (the
+    reference: ``cvodes()`` returns the CVODES monodromy matrix). Hill's method
+    (:func:`~casquealer.periodic.hb.hill.hill_exponents_from_samples`, complete set 0..H,
+    H = ``n_harmonics`` or the highest harmonic + 4) is computed alongside. The verdict is the
+    monodromy's (:class:`~casquealer.periodic.floquet.FloquetResult`: every nontrivial |mu| inside
+    the unit circle by a margin tied to the trivial multiplier's error, the HB truncation
+    indicator; ``info["uncertain"]``: inside that margin). ``agree``: the largest nontrivial |mu|
+    of both within ``tol`` relative, and no opposite verdicts outside the margin (one stable, the
+    other unstable).
     """
-    model = model or hb.model
-    T = 2 * np.pi / omega
-    Phi = monodromy_along_hb_orbit(hb, coeffs, omega, model)
-    res = FloquetResult.from_monodromy(Phi, "monodromy along the HB orbit")
-    hill = sort_by_modulus(np.exp(hill_exponents(hb, coeffs, omega, model) * T))
+    if method not in MONODROMY_METHODS:
+        raise ParameterError(f"unknown HB monodromy method {method!r}; choose one of {', '.join(MONODROMY_METHODS)}")
+    T = 2 * np.pi / float(omega)
+    H = hill_order(hb.harmonics, n_harmonics)
+    n_hill = hill_sample_count(hb.n_time, H)
+    tau_hill = np.arange(n_hill) / n_hill
+    info: dict = {"method": method}
+    if method == "gauss":
+        g, J_hill = gauss_floquet(hb, system, coeffs, omega, pv, extra_tau=tau_hill)
+        notes = [g.info.message] if g.info.message else []
+        if not g.error_estimate <= GAUSS_TRUST:
+            notes.append(f"Gauss monodromy error estimate {g.error_estimate:.1e} after {g.steps} steps")
+        res = FloquetResult.from_multipliers(
+            g.multipliers, f"monodromy along the HB orbit (Gauss-Legendre, {GAUSS_STAGES} stages, {g.steps} steps)",
+            log_abs=g.info.log_abs, monodromy=g.info.product, note="; ".join(notes),
+            trusted=bool(g.info.safe and g.error_estimate <= GAUSS_TRUST))
+        info.update(steps=g.steps, error_estimate=g.error_estimate)
+    else:
+        if cvodes is None:
+            raise ParameterError("method='cvodes' needs the CVODES monodromy of this HB discretisation")
+        res = FloquetResult.from_monodromy(cvodes(), "monodromy along the HB orbit (CVODES)")
+        J_hill = orbit_jacobians(hb, system, coeffs, omega, pv, tau_hill)
+    hill = sort_by_modulus(np.exp(hill_exponents_from_samples(J_hill, omega, H) * T))
     a_m, a_h = res.max_nontrivial_abs, max_nontrivial_abs(hill)
-    agree = abs(a_m - a_h) <= tol * max(1.0, a_m) and (a_h < 1.0) == (a_m < 1.0)
-    return HBFloquet(res, hill, bool(agree),
-                     {"max_nontrivial_monodromy": a_m, "max_nontrivial_hill": a_h, "uncertain": res.marginal})
+    band = res.tol
+    close = abs(a_m - a_h) <= tol * max(1.0, a_m)
+    opposite = (a_m < 1.0 - band and a_h > 1.0 + band) or (a_m > 1.0 + band and a_h < 1.0 - band)
+    info.update(max_nontrivial_monodromy=a_m, max_nontrivial_hill=a_h, uncertain=res.marginal)
+    return HBFloquet(res, hill, bool(close and not opposite), info)
 
 
-def hb_branch_stability(branch: Branch, model: MechanicalModel | None = None, hb: HBEquations | None = None) -> Branch:
+def hb_floquet(hb: HBEquations, coeffs: np.ndarray, omega: float, model: MechanicalModel | None = None,
+               tol: float = 1e-3, method: str = "gauss") -> HBFloquet:
+    """Floquet multipliers of an HB point by the monodromy along the HB orbit and by Hill's method
+    (:func:`hb_orbit_floquet`); ``model`` is the model at the point's parameters (default
+    ``hb.model``), ``method`` ``"gauss"`` (default) or ``"cvodes"``."""
+    model = model or hb.model
+    return hb_orbit_floquet(hb, model, coeffs, omega, model.param_vector(), method,
+                            lambda: monodromy_along_hb_orbit(hb, coeffs, omega, model), tol)
+
+
+def hb_branch_stability(branch: Branch, model: MechanicalModel | None = None, hb: HBEquations | None = None,
+                        method: str = "gauss") -> Branch:
     """Floquet multipliers at every point of an HB branch (in place; returns the branch).
 
-    ``branch.multipliers`` come from the variational equations along the HB orbit: they inherit
-    the HB truncation error, measured by ``branch.trivial_error``, and a point whose verdict that
-    error could overturn is listed in ``meta["marginal_points"]``. Hill's method is computed
-    alongside; ``meta["hill_disagreements"]`` lists the points where the two differ in the
-    largest nontrivial modulus (by more than 1e-3) or in the verdict. Models with hysteretic
-    joints: the multipliers of the event-driven orbit shot from each HB point.
+    ``branch.multipliers`` come from the variational equations along the HB orbit (``method``:
+    ``"gauss"``, the default, or the CVODES reference ``"cvodes"``, see :func:`hb_orbit_floquet`):
+    they inherit the HB truncation error, measured by ``branch.trivial_error``, and a point whose
+    verdict that error could overturn is listed in ``meta["marginal_points"]``. Hill's method is
+    computed alongside: ``meta["hill_agree"]`` says per point whether the two agree (None: no
+    orbit), ``meta["hill_disagreements"]`` lists the points where they do not (largest nontrivial
+    modulus differing by more than 1e-3, or opposite verdicts). Models with hysteretic joints: the
+    multipliers of the event-driven orbit shot from each HB point.
     """
     model = branch.base_model(model).with_params(**branch.meta["params"])
     hb = branch.equations(None, model) if hb is None else hb
-    results, meta = hb_stability_results(branch, model, hb)
+    results, meta = hb_stability_results(branch, model, hb, method)
     return attach_stability(branch, results, meta)
 
 
 def hb_point_floquet(hb: HBEquations, x: np.ndarray, model: MechanicalModel | None = None,
-                     param: str | None = None, refine: bool = True) -> FloquetResult:
+                     param: str | None = None, refine: bool = True, method: str = "gauss") -> FloquetResult:
     """Floquet multipliers of one HB point x of ``model`` (default ``hb.model``) with ``param``
-    (default ``hb.param``) at x[-1]: the monodromy along the HB orbit with Hill's method alongside
-    (``details["hill"]``, ``details["agree"]``); where they cannot decide (marginal) and ``refine``,
+    (default ``hb.param``) at x[-1]: the monodromy along the HB orbit (``method``, see
+    :func:`hb_orbit_floquet`) with Hill's method alongside (:func:`point_details`); where they
+    cannot decide (marginal) and ``refine``,
     those of the true orbit next to the HB orbit (:func:`_refined_floquet`); for models with
     hysteretic joints those of the event-driven orbit shot from it (:func:`_event_driven_floquet`)."""
     model = hb.model if model is None else model
@@ -117,12 +168,22 @@ def hb_point_floquet(hb: HBEquations, x: np.ndarray, model: MechanicalModel | No
     model = model if param is None else model.with_params(**{param: float(x[-1])})
     if model.n_internal:
         return _event_driven_floquet(hb, model, x)
-    f = hb_floquet(hb, x[:hb.layout.n_x], x[-2], model)
-    f.result.details.update(hill=f.hill, agree=f.agree)
+    f = hb_floquet(hb, x[:hb.layout.n_x], x[-2], model, method=method)
+    point_details(f)
     if f.result.marginal and refine:
         refined = _refined_floquet(hb, model, x, f.result)
         if refined is not None:
             f.result.details["decided_by"] = refined
+    return f.result
+
+
+def point_details(f: HBFloquet) -> FloquetResult:
+    """The point's result with what HB adds in ``details``: ``hill`` (Hill's multipliers), ``agree``
+    (Hill and the monodromy agree), ``monodromy_steps`` and ``monodromy_error`` (Gauss scheme: steps
+    per period and the Richardson estimate of the multipliers' error; absent for CVODES)."""
+    f.result.details.update(hill=f.hill, agree=f.agree)
+    if "steps" in f.info:
+        f.result.details.update(monodromy_steps=int(f.info["steps"]), monodromy_error=float(f.info["error_estimate"]))
     return f.result
 
 
@@ -156,16 +217,26 @@ def hb_stability_meta(results: Sequence, n_states: int, elapsed: float, nonsmoot
                 "floquet_time": elapsed}
     hill = np.array([np.full(n_states, np.nan + 0j) if r is None or "hill" not in r.details else
                      np.asarray(r.details["hill"], complex) for r in results]).reshape(len(results), -1)
-    disagree = [i for i, r in enumerate(results) if r is not None and not r.details.get("agree", True)]
-    return {"stability_method": "Floquet multipliers: monodromy along the HB orbit (CVODES); Hill's method alongside",
+    agree = [None if r is None or "agree" not in r.details else bool(r.details["agree"]) for r in results]
+    steps = [r.details.get("monodromy_steps") if r is not None else None for r in results]
+    gauss = any(s is not None for s in steps)
+    how = (f"Gauss-Legendre, {GAUSS_STAGES} stages, order {2 * GAUSS_STAGES}, steps by step doubling" if gauss
+           else "CVODES")
+    meta = {"stability_method": f"Floquet multipliers: monodromy along the HB orbit ({how}); Hill's method alongside",
             "hill_multipliers": {"re": hill.real.tolist(), "im": hill.imag.tolist()},
-            "hill_disagreements": disagree, "floquet_time": elapsed}
+            "hill_agree": agree, "hill_disagreements": [i for i, a in enumerate(agree) if a is False],
+            "floquet_time": elapsed}
+    if gauss:
+        meta.update(monodromy_steps=steps, monodromy_error=[r.details.get("monodromy_error") if r is not None else None
+                                                            for r in results])
+    return meta
 
 
-def hb_stability_results(branch: Branch, model: MechanicalModel, hb: HBEquations) -> tuple[list, dict]:
+def hb_stability_results(branch: Branch, model: MechanicalModel, hb: HBEquations,
+                         method: str = "gauss") -> tuple[list, dict]:
     """(FloquetResult or None per point, stability metadata) of an HB branch (:func:`hb_branch_stability`)."""
     t0 = time.perf_counter()
-    results = [None if on_equilibrium(branch, i) else hb_point_floquet(hb, x, model, branch.param_name)
+    results = [None if on_equilibrium(branch, i) else hb_point_floquet(hb, x, model, branch.param_name, method=method)
                for i, x in enumerate(branch.x)]
     return results, hb_stability_meta(results, model.n_states, time.perf_counter() - t0, bool(model.n_internal))
 
