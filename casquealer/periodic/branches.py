@@ -691,8 +691,11 @@ def _crossing_point(branch: Branch, cr: Crossing) -> SpecialPoint | None:
 
 def describe_crossings(branch: Branch, equations_of: Callable[[SpecialPoint], PeriodicEquations]) -> None:
     """Frequency and amplitudes of the located crossing points (as the other special points have),
-    and the multipliers and test functions at the folds; ``equations_of(point)``: the
-    discretisation its x lives on (that of the point before it)."""
+    the multipliers and test functions at the folds, and at the located crossings the check of
+    their multipliers by the discretisation's reference method where it has one
+    (:meth:`~casquealer.periodic.discretisation.Discretisation.reference_multipliers`, in
+    ``info["reference_check"]``); ``equations_of(point)``: the discretisation its x lives on (that
+    of the point before it)."""
     dofs = branch.dofs
     method = branch.discretisation
     for sp in branch.special_points:
@@ -709,6 +712,12 @@ def describe_crossings(branch: Branch, equations_of: Callable[[SpecialPoint], Pe
                 continue
             if spec is not None:
                 sp.multipliers, sp.test_values = np.asarray(spec.payload.multipliers), dict(spec.tests)
+    for sp in branch.special_points:
+        if sp.kind in CROSSING_KINDS.values() and sp.located and sp.multipliers is not None \
+                and "reference_check" not in sp.info:
+            check = method.reference_multipliers(equations_of(sp), sp.x, np.asarray(sp.multipliers))
+            if check is not None:
+                sp.info["reference_check"] = check
 
 
 def locate_bracketed(branch: Branch, model: System | None = None) -> list[SpecialPoint]:

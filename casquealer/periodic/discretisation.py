@@ -61,6 +61,12 @@ class Discretisation:
         """The stability metadata of a branch whose points have ``results``."""
         return {"floquet_time": elapsed}
 
+    def reference_multipliers(self, equations: "PeriodicEquations", x: np.ndarray, multipliers: np.ndarray) -> dict | None:
+        """The multipliers of the point x by an independent reference method, compared with
+        ``multipliers`` (those of the branch), as a dict for the special point's ``info``; None
+        where the discretisation has no separate reference (the default)."""
+        return None
+
     def prepare(self, model: System, param: str, start: Any, options) -> "StartPlan":
         """Everything the branch runner needs to start a branch from ``start`` (a HopfPoint, a
         PeriodicOrbit, a (t, Y) tuple or a point of another branch)."""

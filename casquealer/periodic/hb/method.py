@@ -37,6 +37,7 @@ from casquealer.periodic.hb.first_order import (
     first_order_stability_results,
 )
 from casquealer.periodic.hb.jenkins_exact import ExactJenkinsHB
+from casquealer.periodic.hb.monodromy import multiplier_distance
 from casquealer.periodic.hb.stability import hb_point_floquet, hb_stability_meta, hb_stability_results
 
 __all__ = ["HarmonicBalance", "FORCES"]
@@ -161,6 +162,22 @@ class HarmonicBalance(Discretisation):
         if self.forces == "exact":
             raise CasquealerError("the exact Jenkins closure has no Floquet multipliers of its own")
         return hb_point_floquet(equations, x)
+
+    def reference_multipliers(self, equations: HBEquations | FirstOrderHBEquations, x: np.ndarray,
+                              multipliers: np.ndarray) -> dict | None:
+        """At a located crossing: the multipliers of the HB orbit x again by CVODES (the independent
+        reference of the Gauss scheme, :mod:`~casquealer.periodic.hb.monodromy`) and their largest
+        distance to ``multipliers`` relative to max(1, |mu|); None for the exact closure and for
+        models with hysteretic joints (event-driven multipliers, no Gauss scheme)."""
+        if isinstance(equations, FirstOrderHBEquations):
+            ref = first_order_point_floquet(equations, x, method="cvodes")
+        elif self.forces == "exact" or equations.model.n_internal:
+            return None
+        else:
+            ref = hb_point_floquet(equations, x, refine=False, method="cvodes")
+        return {"method": "CVODES (rtol 1e-10) along the HB orbit",
+                "multipliers_re": ref.multipliers.real.tolist(), "multipliers_im": ref.multipliers.imag.tolist(),
+                "max_difference": multiplier_distance(np.asarray(multipliers, complex), ref.multipliers)}
 
     def stability_meta(self, equations, results: list, elapsed: float) -> dict:
         nonsmooth = isinstance(equations.model, MechanicalModel) and bool(equations.model.n_internal)

@@ -128,8 +128,9 @@ class GaussMonodromy:
     converged: bool
 
 
-def _distance(mu: np.ndarray, ref: np.ndarray) -> float:
-    """max over mu of the distance to the nearest of ``ref``, relative to max(1, |mu|)."""
+def multiplier_distance(mu: np.ndarray, ref: np.ndarray) -> float:
+    """max over mu of the distance to the nearest of ``ref``, relative to max(1, |mu|) (nan if
+    either is not finite)."""
     if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(ref))):
         return float("nan")
     d = np.min(np.abs(mu[:, None] - ref[None, :]), axis=1)
@@ -166,7 +167,7 @@ def gauss_floquet(hb: OrbitSampler, system: System, coeffs: np.ndarray, omega: f
         fine = _multipliers(J[:k].reshape(N, s, n, n) * (T / N), s)
         if coarse is None:
             coarse = _multipliers(J[k:k + k // 2].reshape(N // 2, s, n, n) * (2 * T / N), s)
-        est = _distance(fine[0], coarse[0]) / (2.0 ** (2 * s) - 1.0)
+        est = multiplier_distance(fine[0], coarse[0]) / (2.0 ** (2 * s) - 1.0)
         ok = bool(est <= GAUSS_TOL)
         if ok or not np.isfinite(est) or 2 * N > GAUSS_MAX_STEPS:
             return GaussMonodromy(fine[0], fine[1], N, est, ok), J_extra
