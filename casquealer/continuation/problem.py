@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casquealer.core.evaluation import BufferEvaluator
 from casquealer.core.ipopt import feasibility_solver, solve_feasibility
 from casquealer.core.linear_solve import append_row, dm_to_csc, solve_linear
 
@@ -48,6 +49,9 @@ class CasadiResidual:
         self._symbols = (x, residual, data)
         self._ipopt: ca.Function | None = None
         self.orbit_size = orbit_size
+        self._buffer: BufferEvaluator | None = None
+        self._expressions = (ins, residual, J)
+        self._res_buffer: BufferEvaluator | None = None
 
     def solve_bordered(self, J, extra_rows: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Solve [J; extra_rows] dx = rhs (one dense extra row). Discretisations with structure
@@ -90,14 +94,21 @@ class CasadiResidual:
         return (x,) if not self.has_data else (x, data)
 
     def residual(self, x: np.ndarray, data=None) -> np.ndarray:
-        return np.asarray(self.res_fun(*self._args(x, data))).ravel()
+        if self._res_buffer is None:
+            self._res_buffer = BufferEvaluator(self.res_fun)
+        return self._res_buffer(*self._args(x, data))[0]
 
     def evaluate(self, x: np.ndarray, data=None):
-        """(r, J) at x; J dense ndarray or scipy CSC."""
+        """(r, J) at x; J dense ndarray or scipy CSC. The dense form through CasADi's buffer API
+        (:class:`~casquealer.core.evaluation.BufferEvaluator`: no DM conversion of the inputs and
+        outputs, which otherwise costs more than the evaluation of a small HB residual)."""
+        if not self.sparse:
+            if self._buffer is None:
+                ins, r, J = self._expressions
+                self._buffer = BufferEvaluator(ca.Function("F_dense", ins, [r, ca.densify(J)]))
+            r, Jnz = self._buffer(*self._args(x, data))
+            return r, Jnz.reshape(self.n, self.m).T   # column-major nonzeros of the dense (m, n) Jacobian
         r, J = self.fun(*self._args(x, data))
         r = np.asarray(r).ravel()
-        if self.sparse:
-            J = J.tocsc() if hasattr(J, "tocsc") else dm_to_csc(J)
-        else:
-            J = np.asarray(ca.densify(J)) if isinstance(J, ca.DM) else np.asarray(J)
+        J = J.tocsc() if hasattr(J, "tocsc") else dm_to_csc(J)
         return r, J

@@ -26,13 +26,16 @@ def signal_measures(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np.ndar
     Q1 = 2.0 * np.fft.rfft(q, axis=0)[1] / n
     first = np.abs(Q1)
 
-    def extreme(col, sign):
-        k = int(np.argmax(sign * col))
-        y0, y1, y2 = col[(k - 1) % n], col[k], col[(k + 1) % n]
-        den = y0 - 2 * y1 + y2
-        return y1 - 0.125 * (y2 - y0) ** 2 / den if den != 0 else y1
+    cols = np.arange(q.shape[1])
 
-    peak = np.array([0.5 * (extreme(q[:, j], +1) - extreme(q[:, j], -1)) for j in range(q.shape[1])])
+    def extreme(sign):   # every column at once: the parabola through the extreme sample and its neighbours
+        k = np.argmax(sign * q, axis=0)
+        y0, y1, y2 = q[(k - 1) % n, cols], q[k, cols], q[(k + 1) % n, cols]
+        den = y0 - 2 * y1 + y2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(den != 0, y1 - 0.125 * (y2 - y0) ** 2 / np.where(den != 0, den, 1.0), y1)
+
+    peak = 0.5 * (extreme(+1) - extreme(-1))
     nrm = np.linalg.norm(Q1)
     strain = float(abs(a @ Q1) / nrm) if (a is not None and nrm > 0) else float("nan")
     return first, peak, strain

@@ -267,7 +267,13 @@ class HBEquations(PeriodicEquations):
     def basis(self, n: int, derivative: bool = False) -> np.ndarray:
         """Inverse-DFT matrix (n, n_coef) on n uniform samples of theta in [0, 2 pi): samples of the
         signal (or of its d/dtheta with ``derivative``) are ``basis @ X``."""
-        return fourier_basis(self.harmonics, self.constant, 2 * np.pi * np.arange(n) / n, derivative)
+        key = (int(n), bool(derivative))
+        bases = self.__dict__.setdefault("_bases", {})
+        if key not in bases:   # the same few n repeat at every point (AFT, measures): built once, read-only
+            B = fourier_basis(self.harmonics, self.constant, 2 * np.pi * np.arange(n) / n, derivative)
+            B.setflags(write=False)
+            bases[key] = B
+        return bases[key]
 
     def _build_dft(self) -> None:
         # samples = E @ X, d/dtheta samples = Ed @ X, coefficients = P @ samples (forward DFT: 1/N, 2/N cos, 2/N sin)
@@ -473,7 +479,9 @@ class HBEquations(PeriodicEquations):
         """(first-harmonic amplitudes, half peak-to-peak, u_HB) of the solution x
         (:func:`casquealer.measures.signal_measures` on ``n`` samples, default N_MEASURE)."""
 
-        return signal_measures(self.time_samples(x, n or N_MEASURE)[1], joint_direction(self.model))
+        if "_joint_direction" not in self.__dict__:   # the model's parameters are fixed: computed once
+            self._joint_direction = joint_direction(self.model)
+        return signal_measures(self.time_samples(x, n or N_MEASURE)[1], self._joint_direction)
 
     def fold_measures(self) -> tuple:
         """(meeting measure, admissibility check) for a fold curve of this discretisation, or
