@@ -164,3 +164,16 @@ def test_cvodes_is_an_option_of_the_branch_stability(poly, paper_branches):
     assert max(nearest_distance(u, v) for u, v in zip(b.multipliers[ok], mult_c[ok])) < 1e-6
     with pytest.raises(cq.ParameterError):
         hb_branch_stability(short, poly, method="rk4")
+
+
+def test_located_crossings_are_checked_by_cvodes(poly):
+    # the two symmetry-breaking branch points of the kx family (collocation at NTST 80: 32.656535 and
+    # 32.920909; HB {1, 3, 5} is a few 1e-5 off), located on the Gauss multipliers and re-computed there
+    # by CVODES (rtol 1e-10, its own error a few 1e-8)
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    br = cq.continue_hb(poly, "kx", hp, harmonics=(1, 3, 5), bounds=(3.0, 40.0), progress=False)
+    bps = [sp for sp in br.special_points if sp.kind == "branch_point" and sp.located]
+    assert [sp.value for sp in bps] == pytest.approx([32.656535, 32.920909], abs=1e-3)
+    for sp in bps:
+        assert sp.info["reference_check"]["max_difference"] < 1e-7
+    assert br.meta["hill_disagreements"] == [] and all(a is not False for a in br.meta["hill_agree"])
