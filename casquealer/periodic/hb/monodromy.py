@@ -65,6 +65,7 @@ class OrbitSampler(Protocol):
     """What the Gauss scheme needs of an HB discretisation: its orbit's states at given angles."""
 
     n_time: int
+    harmonics: tuple
 
     def orbit_states(self, coeffs: np.ndarray, omega: float, theta: np.ndarray) -> np.ndarray: ...
 
@@ -79,6 +80,8 @@ def gauss_legendre_tableau(s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     k = np.arange(1, s + 1)
     V = c[:, None] ** (k - 1)                   # V[j, k] = c_j^(k-1)
     A = np.linalg.solve(V.T, (c[:, None] ** k / k).T).T
+    for arr in (c, b, A):   # shared by every caller (cached)
+        arr.setflags(write=False)
     return c, b, A
 
 
