@@ -295,10 +295,20 @@ class HBEquations(PeriodicEquations):
         if self.model.n_states != 2 * self.layout.n_dof:
             raise NotImplementedError("the states of an HB orbit need a model without internal joint states")
         X = np.asarray(coeffs, float)[: self.layout.n_x].reshape(self.layout.n_coef, self.layout.n_dof)
-        th = np.asarray(theta, float)
-        q = fourier_basis(self.harmonics, self.constant, th) @ X
-        qd = float(omega) * (fourier_basis(self.harmonics, self.constant, th, derivative=True) @ X)
-        return np.hstack([q, qd])
+        B, Bd = self._bases_at(np.asarray(theta, float))
+        return np.hstack([B @ X, float(omega) * (Bd @ X)])
+
+    def _bases_at(self, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Fourier basis and its d/dtheta at the angles th, kept for the last few sets of angles
+        (the Gauss nodes and Hill's samples repeat at every point of a branch)."""
+        cache = self.__dict__.setdefault("_node_bases", {})
+        key = (th.shape, th.tobytes())
+        if key not in cache:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            cache[key] = (fourier_basis(self.harmonics, self.constant, th),
+                          fourier_basis(self.harmonics, self.constant, th, derivative=True))
+        return cache[key]
 
     # -- symbolic residual -----------------------------------------------------------------------
     def joint_force_coefficients(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:

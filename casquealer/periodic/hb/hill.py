@@ -39,6 +39,8 @@ in the odd block; the others may be central in either).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from casquealer.periodic.hb.equations import default_n_time, derivative_matrix, dft_matrices
@@ -94,7 +96,7 @@ def _hill_block(J: np.ndarray, omega: float, hs: list[int], constant: bool) -> t
     """Eigenvalues of the Hill matrix on the basis (1 if ``constant``), cos h theta, sin h theta (h in
     ``hs``), and the |mean signed harmonic| of each eigenvector (module docstring)."""
     N, n = J.shape[0], J.shape[1]
-    E, _, P = dft_matrices(hs, constant, N)
+    E, P = _block_dft(tuple(hs), constant, N)
     m = E.shape[1]
     W = (J[:, :, :, None] * E[:, None, None, :]).reshape(N, -1)            # J_k[s, t] E[k, l]
     PJE = (P @ W).reshape(m, n, n, m).transpose(0, 1, 3, 2).reshape(m * n, m * n)
@@ -106,6 +108,15 @@ def _hill_block(J: np.ndarray, omega: float, hs: list[int], constant: bool) -> t
     w_neg = np.sum(np.abs(a + 1j * b) ** 2, axis=1)           # e^{-i h theta}
     total = np.sum(w_pos + w_neg, axis=0) + (4 * np.sum(np.abs(Vc[0]) ** 2, axis=0) if constant else 0.0)
     return lam, np.abs(np.asarray(hs, float) @ (w_pos - w_neg)) / np.maximum(total, 1e-300)
+
+
+@lru_cache(maxsize=32)
+def _block_dft(hs: tuple, constant: bool, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(E, P) of :func:`~casquealer.periodic.hb.equations.dft_matrices` (cached, read-only)."""
+    E, _, P = dft_matrices(hs, constant, N)
+    E.setflags(write=False)
+    P.setflags(write=False)
+    return E, P
 
 
 def _is_copy(a: complex, b: complex, omega: float) -> bool:
