@@ -267,7 +267,13 @@ class HBEquations(PeriodicEquations):
     def basis(self, n: int, derivative: bool = False) -> np.ndarray:
         """Inverse-DFT matrix (n, n_coef) on n uniform samples of theta in [0, 2 pi): samples of the
         signal (or of its d/dtheta with ``derivative``) are ``basis @ X``."""
-        return fourier_basis(self.harmonics, self.constant, 2 * np.pi * np.arange(n) / n, derivative)
+        key = (int(n), bool(derivative))
+        bases = self.__dict__.setdefault("_bases", {})
+        if key not in bases:   # the same few n repeat at every point (AFT, measures): built once, read-only
+            B = fourier_basis(self.harmonics, self.constant, 2 * np.pi * np.arange(n) / n, derivative)
+            B.setflags(write=False)
+            bases[key] = B
+        return bases[key]
 
     def _build_dft(self) -> None:
         # samples = E @ X, d/dtheta samples = Ed @ X, coefficients = P @ samples (forward DFT: 1/N, 2/N cos, 2/N sin)
@@ -281,6 +287,28 @@ class HBEquations(PeriodicEquations):
     def velocity_samples(self, x: np.ndarray, omega: float, n: int | None = None) -> np.ndarray:
         """Velocity samples q' = omega dq/dtheta, shape (n, n_dof)."""
         return omega * self.basis(n or self.n_time, derivative=True) @ self.coefficients(x)
+
+    def orbit_states(self, coeffs: np.ndarray, omega: float, theta: np.ndarray) -> np.ndarray:
+        """First-order states y = (q, q') of the HB orbit of the coefficients ``coeffs`` at the angles
+        ``theta`` (K,), shape (K, 2 n_dof): the Fourier series and omega times its d/dtheta (models
+        with internal joint states have no such closed form: NotImplementedError)."""
+        if self.model.n_states != 2 * self.layout.n_dof:
+            raise NotImplementedError("the states of an HB orbit need a model without internal joint states")
+        X = np.asarray(coeffs, float)[: self.layout.n_x].reshape(self.layout.n_coef, self.layout.n_dof)
+        B, Bd = self._bases_at(np.asarray(theta, float))
+        return np.hstack([B @ X, float(omega) * (Bd @ X)])
+
+    def _bases_at(self, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Fourier basis and its d/dtheta at the angles th, kept for the last few sets of angles
+        (the Gauss nodes and Hill's samples repeat at every point of a branch)."""
+        cache = self.__dict__.setdefault("_node_bases", {})
+        key = (th.shape, th.tobytes())
+        if key not in cache:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            cache[key] = (fourier_basis(self.harmonics, self.constant, th),
+                          fourier_basis(self.harmonics, self.constant, th, derivative=True))
+        return cache[key]
 
     # -- symbolic residual -----------------------------------------------------------------------
     def joint_force_coefficients(self, X: ca.SX, omega: ca.SX, p: ca.SX) -> ca.SX:
@@ -461,7 +489,9 @@ class HBEquations(PeriodicEquations):
         """(first-harmonic amplitudes, half peak-to-peak, u_HB) of the solution x
         (:func:`casquealer.measures.signal_measures` on ``n`` samples, default N_MEASURE)."""
 
-        return signal_measures(self.time_samples(x, n or N_MEASURE)[1], joint_direction(self.model))
+        if "_joint_direction" not in self.__dict__:   # the model's parameters are fixed: computed once
+            self._joint_direction = joint_direction(self.model)
+        return signal_measures(self.time_samples(x, n or N_MEASURE)[1], self._joint_direction)
 
     def fold_measures(self) -> tuple:
         """(meeting measure, admissibility check) for a fold curve of this discretisation, or
