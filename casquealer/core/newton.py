@@ -23,6 +23,11 @@ from casquealer.core.linear_solve import solve_linear
 __all__ = ["newton"]
 
 
+def _max_abs(v: np.ndarray) -> float:
+    """|v|_inf (nan if v has a nan, like np.linalg.norm; 0 for an empty v)."""
+    return float(np.max(np.abs(v))) if v.size else 0.0
+
+
 def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, tol: float = 1e-10,
            max_iter: int = 20, step_tol: float | None = 1e-12,
            solve: Callable[[Any, np.ndarray], np.ndarray] | None = None, *, backtrack: bool = False,
@@ -62,7 +67,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
     solve = solve or solve_linear
     x = np.array(x0, float)
     r, J = fun(x)
-    norms = [float(np.linalg.norm(r, np.inf))]
+    norms = [_max_abs(r)]
     converged = norms[-1] <= tol
     it, n_solves, reason = 0, 0, ""
     while not converged:
@@ -85,7 +90,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
         for _ in range(8 if backtrack else 1):
             x_new = x + lam * dx
             r, J = fun(x_new)
-            nn = float(np.linalg.norm(r, np.inf))
+            nn = _max_abs(r)
             if not backtrack or (np.isfinite(nn) and nn < 1e3 * max(norms[-1], tol)):
                 break
             lam *= 0.5
@@ -93,7 +98,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
         x = x_new
         it += 1
         norms.append(nn)
-        small = step_tol is not None and np.linalg.norm(step, np.inf) <= step_tol * (1.0 + np.linalg.norm(x, np.inf))
+        small = step_tol is not None and _max_abs(step) <= step_tol * (1.0 + _max_abs(x))
         converged = norms[-1] <= tol or (small and norms[-1] <= 1e3 * tol)
         if not converged and it >= diverge_after and norms[-1] > diverge_factor * max(norms[0], diverge_floor):
             reason = "Newton diverged"
