@@ -238,7 +238,9 @@ class CollocationEquations(PeriodicEquations):
         part (the DOFs of a mechanical model, else every state) of :meth:`samples`."""
 
         ndof = getattr(self.system, "n_dof", self.system.n_states)
-        return signal_measures(self.samples(x, n or N_MEASURE)[:, :ndof], joint_direction(self.system))
+        if "_joint_direction" not in self.__dict__:  # at the system's parameters: computed once
+            self._joint_direction = joint_direction(self.system)
+        return signal_measures(self.samples(x, n or N_MEASURE)[:, :ndof], self._joint_direction)
 
     def _sample_matrix(self, n: int) -> sp.csr_matrix:
         """B with samples = B @ (node values, (N (m+1), n_states)), replicating
