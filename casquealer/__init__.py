@@ -4,7 +4,7 @@ The public API; the layers behind it (``docs/architecture.md``): ``core`` (error
 Newton, IPOPT, serialisation), ``models`` (joints, mechanical and brake models), ``continuation``
 (the engine, options, special points, branches), ``equilibria`` (linear stability, Hopf points
 and curves), ``periodic`` (orbits, harmonic balance, collocation, shooting, Floquet),
-``front_door`` (:func:`continuation`), ``analysis`` (bifurcations, fold curves), ``reports``,
+``front_door`` (:func:`continuation`), ``analysis`` (bifurcations, fold curves, risk maps), ``reports``,
 ``studies``, ``cli``.
 """
 
@@ -86,6 +86,9 @@ _PUBLIC = {
     "switch_branch": "casquealer.analysis.bifurcation",
     "FoldCurve": "casquealer.analysis.fold_curve",
     "continue_folds": "casquealer.analysis.fold_curve",
+    "risk_map": "casquealer.analysis.risk_map",
+    "RiskMap": "casquealer.analysis.risk_map",
+    "MapProblem": "casquealer.analysis.risk_map",
 }
 
 __all__ = ["__version__", *_PUBLIC]

@@ -160,6 +160,70 @@ def cmd_branch(args) -> int:
     return 0
 
 
+def _grid_arg(values: list[str], flag: str) -> tuple:
+    name, lo, hi, n = values
+    try:
+        return name, float(lo), float(hi), int(n)
+    except ValueError:
+        raise ParameterError(f"{flag} NAME LO HI N: LO and HI numbers, N a whole number; got {' '.join(values)}") from None
+
+
+def cmd_map(args) -> int:
+    from casquealer.analysis.risk_map import MapProblem, risk_map
+
+    if args.problem is not None:
+        from casquealer.studies.study import load_map_problem
+
+        problem = load_map_problem(args.problem)
+        if args.p1 or args.p2 or args.set or args.model is not None:
+            raise ParameterError("give either a problem or --model/--set/--p1/--p2, not both")
+        name = args.name or Path(args.problem).stem
+    else:
+        if not (args.p1 and args.p2):
+            raise ParameterError("give a problem (e.g. map_elasto_slip_kx_kt) or --p1 NAME LO HI N and --p2 NAME LO HI N")
+        problem = MapProblem(make_model(args.model or "polynomial", args.set), _grid_arg(args.p1, "--p1"),
+                             _grid_arg(args.p2, "--p2"))
+        name = args.name or "risk_map"
+    if args.n is not None:
+        problem = problem.resized(*args.n)
+    opts = dict(problem.options)
+    for key in ("harmonics", "dof", "kind", "starts", "seed", "amplitude_bound"):
+        if getattr(args, key) is not None:
+            opts[key] = getattr(args, key)
+    if args.probes is not None:
+        opts["probes"] = None if args.probes == "all" else _positive_int_or_zero(args.probes)
+    out = check_output_folder(args.out or DEFAULT_OUT / "map")
+    scheduler = None if args.scheduler == "local" else args.scheduler
+    res = risk_map(problem.model, problem.grid1, problem.grid2, scheduler=scheduler, workers=args.workers,
+                   path=out / f"{name}.json", resume=not args.fresh, **opts)
+    print(res.summary())
+    for c in res.failures()[:10]:
+        print(f"  failed: {res.params[0]} = {c[res.params[0]]:.6g}, {res.params[1]} = {c[res.params[1]]:.6g}: {c['error']}")
+    files = [out / f"{name}.json", res.save(out / f"{name}.csv")]
+    try:
+        files.append(res.save(out / f"{name}.parquet"))
+    except CasquealerError:
+        pass  # no pyarrow: the CSV is the table
+    import matplotlib
+
+    matplotlib.use("Agg")
+    res.plot(out / f"{name}.png")
+    files.append(out / f"{name}.png")
+    for f in files:
+        print(f"wrote {f}")
+    return 1 if res.failures() else 0
+
+
+def _positive_int_or_zero(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise ParameterError(f"--probes: {text!r} is neither 'all' nor a whole number") from None
+    if value < 0:
+        raise ParameterError(f"--probes: must be at least 0, got {value}")
+    return value
+
+
 #: what a reproduce run writes into its folder besides the studies' own folders
 RUN_FILES = ("report.md", "report.html", "summary.json", "log.txt")
 
@@ -311,6 +375,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kind", default="first", choices=("first", "peak"), help="amplitude measure plotted")
     p.add_argument("--name", default="branch", help="file name stem")
     p.set_defaults(func=cmd_branch)
+
+    p = sub.add_parser("map", help="squeal-risk map over two parameters: linear stability vs stable limit cycles (on Dask)")
+    p.add_argument("problem", nargs="?", default=None,
+                   help="a risk-map problem (map_elasto_slip_kx_kt, map_polynomial_kx_knl or your file defining MAP)")
+    p.add_argument("--model", default=None, choices=model_names(), help="built-in model when no problem is given")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[], help="override a parameter (repeatable)")
+    p.add_argument("--p1", nargs=4, metavar=("NAME", "LO", "HI", "N"), help="the map's columns, e.g. --p1 kx 3 50 40")
+    p.add_argument("--p2", nargs=4, metavar=("NAME", "LO", "HI", "N"), help="the map's rows, e.g. --p2 kt 2.5 100 40")
+    p.add_argument("--n", nargs=2, type=_positive_int, metavar=("N1", "N2"), default=None,
+                   help="the problem's grid resized to N1 x N2 cells")
+    p.add_argument("--scheduler", default="local",
+                   help="'local' (default: a local Dask cluster, one worker per core), 'serial' (this process, "
+                        "no Dask) or the address of a Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--workers", type=_positive_int, default=None, help="workers of the local cluster (default: cores)")
+    p.add_argument("--harmonics", nargs="+", type=int, default=None, help="HB harmonics (default 1)")
+    p.add_argument("--dof", default=None, help="DOF whose amplitude is mapped (default the first)")
+    p.add_argument("--kind", default=None, choices=("peak", "first"), help="amplitude measure (default peak)")
+    p.add_argument("--starts", type=int, default=None, help="initial conditions per simulated cell (default 3; 0: none)")
+    p.add_argument("--probes", default=None, help="cells simulated per row, or 'all' (default 6)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the initial conditions (default 0)")
+    p.add_argument("--amplitude-bound", type=_positive_float, default=None)
+    p.add_argument("--fresh", action="store_true", help="start again instead of resuming the map file in --out")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default out/map)")
+    p.add_argument("--name", default=None, help="file name stem (default: the problem's name, or risk_map)")
+    p.set_defaults(func=cmd_map)
 
     p = sub.add_parser("run", help="run one study: a paper study by name (e.g. fig02_eigenvalues) or your own file")
     p.add_argument("problem", help="name of a paper study (casquealer/studies/paper) or path of a problem file")

@@ -102,21 +102,21 @@ def problems_dir() -> Path:
     return Path(__file__).resolve().parent / "paper"
 
 
-def load_study(path: str | Path) -> Study:
-    """Import a problem file (a path, or the name of one of the paper's studies, e.g.
-    ``"fig02_eigenvalues"``) and return its ``PROBLEM``.
+def import_problem(path: str | Path):
+    """Import a problem file (a path, or the name of a module of :mod:`casquealer.studies.paper`, e.g.
+    ``"fig02_eigenvalues"``) and return the module.
 
     Raises
     ------
     CasquealerError
-        No such file or study, a file that does not import (a syntax error, an import error: the
-        message says which line), or one that defines no ``PROBLEM = Study(...)``.
+        No such file or study, or a file that does not import (a syntax error, an import error: the
+        message says which line).
     """
     path = Path(path)
     if not path.is_file():
         cand = problems_dir() / (path.name if path.suffix == ".py" else f"{path.name}.py")
         if not cand.is_file():
-            known = ", ".join(p.stem for p in sorted(problems_dir().glob("fig*.py")))
+            known = ", ".join(p.stem for p in sorted(problems_dir().glob("*.py")) if not p.stem.startswith("_"))
             raise CasquealerError(f"no problem file {str(path)!r} and no paper study of that name (known: {known})")
         path = cand
     spec = importlib.util.spec_from_file_location(f"casquealer_problem_{path.stem}", path)
@@ -129,9 +129,40 @@ def load_study(path: str | Path) -> Study:
         raise CasquealerError(f"{path}:{exc.lineno}: syntax error: {exc.msg}") from None
     except ImportError as exc:
         raise CasquealerError(f"{path}: cannot import: {exc}") from None
+    mod.__problem_path__ = path
+    return mod
+
+
+def load_study(path: str | Path) -> Study:
+    """Import a problem file (:func:`import_problem`) and return its ``PROBLEM``.
+
+    Raises
+    ------
+    CasquealerError
+        As :func:`import_problem`, or a file that defines no ``PROBLEM = Study(...)``.
+    """
+    mod = import_problem(path)
     if not isinstance(getattr(mod, "PROBLEM", None), Study):
-        raise CasquealerError(f"{path} defines no PROBLEM = Study(...)")
+        raise CasquealerError(f"{mod.__problem_path__} defines no PROBLEM = Study(...)")
     return mod.PROBLEM
+
+
+def load_map_problem(path: str | Path):
+    """Import a risk-map problem file (:func:`import_problem`; the paper's: ``map_*.py``) and return
+    its ``MAP`` (a :class:`~casquealer.analysis.risk_map.MapProblem`).
+
+    Raises
+    ------
+    CasquealerError
+        As :func:`import_problem`, or a file that defines no ``MAP = MapProblem(...)``.
+    """
+    from casquealer.analysis.risk_map import MapProblem
+
+    mod = import_problem(path)
+    if not isinstance(getattr(mod, "MAP", None), MapProblem):
+        maps = ", ".join(p.stem for p in sorted(problems_dir().glob("map_*.py")))
+        raise CasquealerError(f"{mod.__problem_path__} defines no MAP = MapProblem(...) (risk-map problems: {maps})")
+    return mod.MAP
 
 
 def paper_studies() -> list[Study]:

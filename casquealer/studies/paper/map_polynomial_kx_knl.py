@@ -1,0 +1,28 @@
+"""Squeal-risk map of the polynomial joint over kx and knl (paper Figs. 5 and 6 in one plane).
+
+The Hopf points in kx (near 7.6 and 32.3, Fig. 6) do not depend on the cubic stiffness knl (it does
+not enter the linearisation): the cells between them are linearly unstable for every knl. For
+knl > 0 both Hopf bifurcations are subcritical and the stable large-amplitude branch reaches
+beyond them to folds near kx = 7 and 33 (Fig. 6): thin "hidden squeal" bands; for knl < 0 they are
+supercritical (Fig. 5a). The grid avoids knl = 0 (a linear joint: a vertical branch).
+
+``casquealer map map_polynomial_kx_knl [--n 12 12] [--scheduler tcp://...]`` computes it;
+``casquealer run map_polynomial_kx_knl [--quick]`` too (a local Dask cluster, quick: 8 x 8 cells).
+"""
+
+from casquealer.analysis.risk_map import MapProblem, risk_map
+from casquealer.models.brake import BrakeModel
+from casquealer.studies.study import Study, StudyResult
+
+MAP = MapProblem(BrakeModel.paper("polynomial"), ("kx", 3.0, 40.0, 40), ("knl", -5.0, 5.0, 40), {"dof": "x"})
+
+
+def run(out, quick=False):
+    problem = MAP.resized(8, 8) if quick else MAP
+    res = risk_map(problem.model, problem.grid1, problem.grid2, path=out / "risk_map.json", **problem.options)
+    res.plot(out / "risk_map.png")
+    files = [str(out / "risk_map.json"), str(res.save(out / "risk_map.csv")), str(out / "risk_map.png")]
+    return StudyResult("map_polynomial_kx_knl", files, [], res.summary())
+
+
+PROBLEM = Study("map_polynomial_kx_knl", "Squeal-risk map kx x knl, polynomial joint", run, paper=False)
