@@ -454,13 +454,13 @@ class RiskMap:
         jj, ii = np.nonzero(cls == "failed")
         if jj.size:
             ax.plot(x[ii], y[jj], "s", mfc="none", color="magenta", ms=8, label="failed")
-        ax.plot([], [], "k-", label=f"linear stability border (max Re = 0; hatched: unstable)")
+        ax.plot([], [], "k-", label="linear stability border (max Re = 0; hatched: unstable)")
         ax.set_xlabel(g1.param)
         ax.set_ylabel(g2.param)
         ax.set_xlim(x[0] - 0.5 * (x[1] - x[0]) if g1.n > 1 else x[0] - 0.5, x[-1] + 0.5 * (x[1] - x[0]) if g1.n > 1
                     else x[0] + 0.5)
         ax.set_title(title or self.summary().replace(", ", "\n", 1), fontsize=9)
-        ax.legend(fontsize=7, loc="upper right", framealpha=0.85)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
         if path is not None:
             fig.savefig(path, dpi=130, bbox_inches="tight")
         return fig
