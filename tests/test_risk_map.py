@@ -77,8 +77,9 @@ def test_polynomial_joint_cells_between_the_hopf_points_are_linearly_unstable(po
     # paper Sec. 3.1 (Fig. 6): Hopf points near kx = 7.6 and 32.3, linearly unstable between them; knl
     # does not enter the linearisation. With knl = 5 the branch from kx = 7.6 is subcritical, its fold
     # near kx = 7 (paper): at kx = 7.3 a stable cycle coexists with the stable equilibrium
+    # (both folds lie inside the grid's range: no continuation beyond it, extend=0, keeps the test short)
     res = cq.risk_map(poly, ("kx", 5.3, 35.3, 16), ("knl", -5.0, 5.0, 2), scheduler="serial", starts=0,
-                      progress=False)
+                      extend=0.0, progress=False)
     for c in res.cells:
         if 7.6 + 0.1 < c["kx"] < 32.3 - 0.1:
             assert c["class"] == "linearly_unstable" and c["max_real"] > 0, c
@@ -215,12 +216,12 @@ def test_real_cluster_through_the_cli_survives_a_killed_worker(dask_cluster, tmp
 
 # -- resume, failures, files, input ----------------------------------------------------------------
 def test_an_interrupted_map_resumes_without_recomputing(tmp_path, monkeypatch):
-    grids = (("mu", -0.2, 0.1, 4), ("a", 0.0, 1.0, 4))
+    grids = (("mu", -0.2, 0.1, 4), ("a", 0.0, 1.0, 3))
     whole = cq.risk_map(bautin(), *grids, scheduler="serial", starts=0, progress=False)
     real, calls = rm.map_row, []
 
     def interrupted(spec, j):
-        if len(calls) == 2:
+        if len(calls) == 1:
             raise KeyboardInterrupt
         calls.append(j)
         return real(spec, j)
@@ -229,7 +230,7 @@ def test_an_interrupted_map_resumes_without_recomputing(tmp_path, monkeypatch):
     path = tmp_path / "map.json"
     with pytest.raises(KeyboardInterrupt):
         cq.risk_map(bautin(), *grids, scheduler="serial", starts=0, progress=False, path=path)
-    assert sorted(json.loads(path.read_text())["rows"]) == ["0", "1"]  # what finished is on disk
+    assert sorted(json.loads(path.read_text())["rows"]) == ["0"]  # what finished is on disk
     calls.clear()
 
     def counted(spec, j):
@@ -239,8 +240,8 @@ def test_an_interrupted_map_resumes_without_recomputing(tmp_path, monkeypatch):
     monkeypatch.setattr(rm, "map_row", counted)
     lines = []
     res = cq.risk_map(bautin(), *grids, scheduler="serial", starts=0, progress=lines.append, path=path)
-    assert calls == [2, 3]  # only the rows not yet on disk
-    assert "2 of 4 rows already computed" in lines[0]
+    assert calls == [1, 2]  # only the rows not yet on disk
+    assert "1 of 3 rows already computed" in lines[0]
     assert same_cells(res.cells, whole.cells)
     with pytest.raises(CasquealerError, match="different map"):
         cq.risk_map(bautin(), *grids, scheduler="serial", starts=1, progress=False, path=path)
@@ -319,7 +320,8 @@ def test_cli_map_serial(tmp_path, capsys):
 
 
 def test_import_casquealer_does_not_import_dask():
-    code = "import sys, casquealer as cq; cq.risk_map; print(any(m.split('.')[0] in ('dask', 'distributed') for m in sys.modules))"
+    code = ("import sys, casquealer as cq; cq.risk_map; "
+            "print(any(m.split('.')[0] in ('dask', 'distributed') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert out.strip() == "False"
 

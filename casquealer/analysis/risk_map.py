@@ -96,9 +96,22 @@ class MapSettings:
     amplitude_bound: float | None = None
     max_steps: int = 2000
     hopf_resolution: int = 401
+    extend: float = 0.5
 
     def to_dict(self) -> dict:
         return jsonable(asdict(self))
+
+    def continuation_range(self, grid: Grid) -> tuple[float, float]:
+        """Where the row's branches are continued and its Hopf points searched: the grid's range
+        extended by ``extend`` times its width on both sides (a fold just outside the grid turns a
+        branch back into it), not across zero (a positive stiffness stays positive)."""
+        w = self.extend * (grid.hi - grid.lo)
+        lo, hi = grid.lo - w, grid.hi + w
+        if grid.lo > 0:
+            lo = max(lo, 0.5 * grid.lo)
+        if grid.hi < 0:
+            hi = min(hi, 0.5 * grid.hi)
+        return lo, hi
 
 
 @dataclass
@@ -205,7 +218,7 @@ def map_row(spec: RowSpec, j: int) -> list[dict]:
     stable: list[list[float]] = [[] for _ in range(n)]
     how: list[list[str]] = [[] for _ in range(n)]
     row_error = ""
-    bounds = (g1.lo, g1.hi) if n > 1 else None
+    bounds = s.continuation_range(g1) if n > 1 else None
     hb = dict(harmonics=list(s.harmonics), bounds=bounds, progress=False, stability=True, max_steps=s.max_steps,
               amplitude_bound=s.amplitude_bound)
 
@@ -220,7 +233,7 @@ def map_row(spec: RowSpec, j: int) -> list[dict]:
     try:
         if n > 1:
             done: list[float] = []
-            for hp in hopf_points(model, g1.param, (g1.lo, g1.hi), n=s.hopf_resolution):
+            for hp in hopf_points(model, g1.param, bounds, n=s.hopf_resolution):
                 if any(abs(hp.value - d) <= 1e-6 * max(1.0, abs(d)) for d in done):
                     continue  # the end of a branch already computed from another Hopf point
                 br = continue_hb(model, g1.param, hp, **hb)
@@ -513,7 +526,7 @@ def risk_map(model: System, grid1: tuple, grid2: tuple, *, scheduler: Any = None
              path: str | Path | None = None, resume: bool = True, harmonics: Sequence[int] = (1,),
              dof: str | int = 0, kind: str = "peak", starts: int = 3, probes: int | None = 6, seed: int = 0,
              amplitude_bound: float | None = None, max_steps: int = 2000, hopf_resolution: int = 401,
-             progress: bool | Callable[[str], None] = True) -> RiskMap:
+             extend: float = 0.5, progress: bool | Callable[[str], None] = True) -> RiskMap:
     """Squeal-risk map of ``model`` over ``grid1 = (p1, lo, hi, n1)`` x ``grid2 = (p2, lo, hi, n2)``.
 
     Per cell the largest real part of the equilibrium's eigenvalues and the stable limit cycles
@@ -523,7 +536,10 @@ def risk_map(model: System, grid1: tuple, grid2: tuple, *, scheduler: Any = None
     a simulation from ``starts`` random initial conditions (:func:`~casquealer.find_periodic_orbits`,
     seeded per cell: the map is reproducible), each periodic state reached continued both ways through
     the row (isolas). Amplitude: ``kind`` ("peak": half peak-to-peak, or "first": first harmonic) of DOF
-    ``dof`` (name or index, default the first).
+    ``dof`` (name or index, default the first). The branches run over the grid's range extended by
+    ``extend`` times its width on both sides (not across zero), so that a fold just outside the grid
+    still turns a branch back into it; ``max_steps`` and ``amplitude_bound`` limit each branch,
+    ``hopf_resolution`` is the Hopf search's (:func:`~casquealer.hopf_points`).
 
     Parameters
     ----------
@@ -552,10 +568,12 @@ def risk_map(model: System, grid1: tuple, grid2: tuple, *, scheduler: Any = None
         raise ParameterError(f"kind={kind!r}: 'peak' or 'first'")
     if isinstance(starts, bool) or not isinstance(starts, int) or starts < 0:
         raise ParameterError(f"starts={starts!r}: a whole number >= 0")
+    if not (isinstance(extend, (int, float)) and extend >= 0):
+        raise ParameterError(f"extend={extend!r}: a number >= 0 (the continuation range beyond the grid, in grid widths)")
     if probes is not None and (isinstance(probes, bool) or not isinstance(probes, int) or probes < 0):
         raise ParameterError(f"probes={probes!r}: a whole number >= 0 or None (every cell)")
     settings = MapSettings(tuple(int(h) for h in harmonics), dof, kind, starts, probes, int(seed),
-                           amplitude_bound, int(max_steps), int(hopf_resolution))
+                           amplitude_bound, int(max_steps), int(hopf_resolution), float(extend))
     spec = RowSpec(model, g1, g2, settings)
     sdict = dict(settings.to_dict(), dof_name=_dof_name(model, dof))
     record = model.record() if hasattr(model, "record") else None
