@@ -219,7 +219,7 @@ def map_row(spec: RowSpec, j: int) -> list[dict]:
     how: list[list[str]] = [[] for _ in range(n)]
     row_error = ""
     bounds = s.continuation_range(g1) if n > 1 else None
-    hb = dict(harmonics=list(s.harmonics), bounds=bounds, progress=False, stability=True, max_steps=s.max_steps,
+    hb: dict[str, Any] = dict(harmonics=list(s.harmonics), bounds=bounds, progress=False, stability=True, max_steps=s.max_steps,
               amplitude_bound=s.amplitude_bound)
 
     def add_branch(br, source: str) -> None:
@@ -231,7 +231,7 @@ def map_row(spec: RowSpec, j: int) -> list[dict]:
 
     simulated = [0] * n
     try:
-        if n > 1:
+        if bounds is not None:
             done: list[float] = []
             for hp in hopf_points(model, g1.param, bounds, n=s.hopf_resolution):
                 if any(abs(hp.value - d) <= 1e-6 * max(1.0, abs(d)) for d in done):
@@ -503,8 +503,13 @@ def _dask_client(scheduler: Any, workers: int | None):
         import logging
 
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR, env={"OPENBLAS_NUM_THREADS": "1"})
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR, env={"OPENBLAS_NUM_THREADS": "1"})
+        except RuntimeError as exc:  # typically a script without a main guard: the spawned workers re-run it
+            raise CasquealerError(f"could not start a local Dask cluster ({exc}): in a script, call risk_map under "
+                                  f"'if __name__ == \"__main__\":' (Dask's workers are new Python processes that "
+                                  f"import the script), or use scheduler='serial'") from None
         return Client(cluster), cluster, f"a local Dask cluster of {n} worker(s)"
     if isinstance(scheduler, str) and "://" in scheduler:
         try:
