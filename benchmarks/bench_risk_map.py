@@ -42,9 +42,11 @@ def one_run(problem: str, n: int, mode: str, workers: int) -> dict:
 
     from dask.distributed import Client, LocalCluster
 
+    from casquealer.analysis.risk_map import WORKER_ENV
+
     t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR, env={"OPENBLAS_NUM_THREADS": "1"})
+                           silence_logs=logging.ERROR, env=WORKER_ENV)
     client = Client(cluster)
     client.wait_for_workers(workers)
     startup = time.perf_counter() - t0

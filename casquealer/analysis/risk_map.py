@@ -46,6 +46,9 @@ FORMAT = "casquealer.RiskMap/1"
 #: the columns of the cell table besides the two parameters
 COLUMNS = ("i", "j", "max_real", "amplitude", "n_stable_cycles", "class", "found_by", "error")
 EXTRA = "casquealer[map]"
+#: the environment of a local cluster's workers: one BLAS thread (casquealer's many small solves) and
+#: no statistical profiler (its stack sampling every 10 ms slows these single-threaded tasks down)
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
 
 
 @dataclass(frozen=True)
@@ -139,6 +142,23 @@ class RowSpec:
     grid1: Grid
     grid2: Grid
     settings: MapSettings
+    #: the map's identity: a worker keeps the first model it unpickles for it, so that the rows it
+    #: runs share one structure cache (CasADi functions and integrators built once per worker)
+    token: str = ""
+
+
+#: token -> the model of the map a worker process is computing
+_WORKER_MODELS: dict[str, System] = {}
+
+
+def _shared_model(spec: RowSpec) -> System:
+    if not spec.token:
+        return spec.model
+    model = _WORKER_MODELS.get(spec.token)
+    if model is None:
+        _WORKER_MODELS.clear()
+        model = _WORKER_MODELS[spec.token] = spec.model
+    return model
 
 
 # -- one row --------------------------------------------------------------------------------------
@@ -205,7 +225,7 @@ def map_row(spec: RowSpec, j: int) -> list[dict]:
     g1, g2, s = spec.grid1, spec.grid2, spec.settings
     v1, v2 = g1.values, float(g2.values[j])
     n = len(v1)
-    model = spec.model.with_params(**{g2.param: v2})
+    model = _shared_model(spec).with_params(**{g2.param: v2})
     dof = _dof_name(model, s.dof)
     max_real = np.full(n, np.nan)
     errors = [""] * n
@@ -505,7 +525,7 @@ def _dask_client(scheduler: Any, workers: int | None):
         n = workers or os.cpu_count() or 1
         try:
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR, env={"OPENBLAS_NUM_THREADS": "1"})
+                                   silence_logs=logging.ERROR, env=WORKER_ENV)
         except RuntimeError as exc:  # typically a script without a main guard: the spawned workers re-run it
             raise CasquealerError(f"could not start a local Dask cluster ({exc}): in a script, call risk_map under "
                                   f"'if __name__ == \"__main__\":' (Dask's workers are new Python processes that "
@@ -579,7 +599,7 @@ def risk_map(model: System, grid1: tuple, grid2: tuple, *, scheduler: Any = None
         raise ParameterError(f"probes={probes!r}: a whole number >= 0 or None (every cell)")
     settings = MapSettings(tuple(int(h) for h in harmonics), dof, kind, starts, probes, int(seed),
                            amplitude_bound, int(max_steps), int(hopf_resolution), float(extend))
-    spec = RowSpec(model, g1, g2, settings)
+    spec = RowSpec(model, g1, g2, settings, os.urandom(8).hex())
     sdict = dict(settings.to_dict(), dof_name=_dof_name(model, dof))
     record = model.record() if hasattr(model, "record") else None
     result = RiskMap(g1, g2, {}, record, model.describe() if hasattr(model, "describe") else repr(model), sdict,
