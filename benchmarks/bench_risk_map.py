@@ -5,8 +5,10 @@ Wall time of an N x N map (default 40 x 40, the paper's polynomial joint over kx
 and on a local cluster of W single-threaded worker processes (default 2), interleaved
 serial, cluster, serial, cluster, ... (``--repeat`` pairs), each run in a fresh Python process
 (cold CasADi caches on both sides: what a user pays); medians, the speed-up serial / cluster,
-the cluster start-up time, the peak memory (max RSS) of the serial process and of every worker,
-and the load average before each run (the machine is shared: read the speed-up next to it).
+the rows' own times summed (the work: equal on both sides when a worker adds no overhead; a wall
+time well above work / W means the workers did not get W cores), the cluster start-up time, the
+peak memory (max RSS) of the serial process and of every worker, and the load average before each
+run (the machine is shared: read the speed-up next to it).
 
     python benchmarks/bench_risk_map.py                      # 40 x 40, 2 workers, 2 pairs
     python benchmarks/bench_risk_map.py --n 10 --repeat 2    # a smaller grid
@@ -37,6 +39,7 @@ def one_run(problem: str, n: int, mode: str, workers: int) -> dict:
         res = cq.risk_map(mp.model, mp.grid1, mp.grid2, scheduler="serial", progress=False, **mp.options)
         wall = time.perf_counter() - t0
         return {"mode": mode, "wall": wall, "startup": 0.0, "load": load, "counts": res.counts(),
+                "work": sum(res.meta["row_seconds"].values()),
                 "rss_mib": [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024]}
     import logging
 
@@ -59,6 +62,7 @@ def one_run(problem: str, n: int, mode: str, workers: int) -> dict:
         client.close()
         cluster.close()
     return {"mode": mode, "wall": wall + startup, "startup": startup, "load": load, "counts": res.counts(),
+            "work": sum(res.meta["row_seconds"].values()),
             "rss_mib": sorted(rss.values())}
 
 
@@ -82,17 +86,19 @@ def main() -> None:
                                  env=env, check=True).stdout
             r = json.loads(out.strip().splitlines()[-1])
             runs[mode].append(r)
-            print(f"pair {k + 1}, {mode}: {r['wall']:.1f} s (start-up {r['startup']:.1f} s), load average "
+            print(f"pair {k + 1}, {mode}: {r['wall']:.1f} s (start-up {r['startup']:.1f} s, rows' own time summed "
+                  f"{r['work']:.1f} s), load average "
                   f"{r['load'][0]:.2f}, max RSS {', '.join(f'{m:.0f}' for m in r['rss_mib'])} MiB", flush=True)
     ser = statistics.median(r["wall"] for r in runs["serial"])
     clu = statistics.median(r["wall"] for r in runs["cluster"])
     same = all(r["counts"] == runs["serial"][0]["counts"] for m in runs.values() for r in m)
     print(f"\n{args.problem}, {args.n} x {args.n} cells, {os.cpu_count()} cores; medians of {args.repeat}:")
-    print("| run | wall [s] | cluster start-up [s] | max RSS per process [MiB] | load average (1 min) before |")
-    print("|---|---|---|---|---|")
+    print("| run | wall [s] | rows' own time summed [s] | cluster start-up [s] | max RSS per process [MiB] "
+          "| load average (1 min) before |")
+    print("|---|---|---|---|---|---|")
     for mode, label in (("serial", "serial (in-process)"), ("cluster", f"local cluster, {args.workers} workers")):
         rs = runs[mode]
-        print(f"| {label} | {statistics.median(r['wall'] for r in rs):.1f} | "
+        print(f"| {label} | {statistics.median(r['wall'] for r in rs):.1f} | {statistics.median(r['work'] for r in rs):.1f} | "
               f"{statistics.median(r['startup'] for r in rs):.1f} | "
               f"{statistics.median(max(r['rss_mib']) for r in rs):.0f} | "
               f"{', '.join(format(r['load'][0], '.2f') for r in rs)} |")
