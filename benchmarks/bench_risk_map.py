@@ -8,7 +8,9 @@ serial, cluster, serial, cluster, ... (``--repeat`` pairs), each run in a fresh 
 the rows' own times summed (the work: equal on both sides when a worker adds no overhead; a wall
 time well above work / W means the workers did not get W cores), the cluster start-up time, the
 peak memory (max RSS) of the serial process and of every worker, and the load average before each
-run (the machine is shared: read the speed-up next to it).
+run (the machine is shared: read the speed-up next to it). The reference is the machine's own
+parallel capacity in the same window: W serial maps run at once as W plain processes
+(speed-up W x one serial run / their wall time).
 
     python benchmarks/bench_risk_map.py                      # 40 x 40, 2 workers, 2 pairs
     python benchmarks/bench_risk_map.py --n 10 --repeat 2    # a smaller grid
@@ -78,12 +80,26 @@ def main() -> None:
         print(json.dumps(one_run(args.problem, args.n, args.one, args.workers)))
         return
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", MPLBACKEND="Agg")
-    runs: dict[str, list[dict]] = {"serial": [], "cluster": []}
+    runs: dict[str, list[dict]] = {"serial": [], "cluster": [], "reference": []}
+    cmd = [sys.executable, __file__, "--problem", args.problem, "--n", str(args.n), "--workers", str(args.workers),
+           "--one"]
     for k in range(args.repeat):
-        for mode in ("serial", "cluster"):
-            out = subprocess.run([sys.executable, __file__, "--problem", args.problem, "--n", str(args.n),
-                                  "--workers", str(args.workers), "--one", mode], capture_output=True, text=True,
-                                 env=env, check=True).stdout
+        for mode in ("serial", "cluster", "reference"):
+            if mode == "reference":
+                # the machine's own parallel capacity: W serial maps at once in W plain processes; with W free
+                # cores each takes as long as one alone
+                t0 = time.perf_counter()
+                procs = [subprocess.Popen(cmd + ["serial"], stdout=subprocess.PIPE, text=True, env=env)
+                         for _ in range(args.workers)]
+                outs = [p.communicate()[0] for p in procs]
+                rs = [json.loads(o.strip().splitlines()[-1]) for o in outs]
+                r = dict(rs[0], mode=mode, wall=time.perf_counter() - t0, rss_mib=[m for x in rs for m in x["rss_mib"]])
+                r["speedup"] = args.workers * runs["serial"][-1]["wall"] / r["wall"]
+                runs[mode].append(r)
+                print(f"pair {k + 1}, reference ({args.workers} serial maps at once in plain processes): "
+                      f"{r['wall']:.1f} s, i.e. the machine gives a speed-up of {r['speedup']:.2f}", flush=True)
+                continue
+            out = subprocess.run(cmd + [mode], capture_output=True, text=True, env=env, check=True).stdout
             r = json.loads(out.strip().splitlines()[-1])
             runs[mode].append(r)
             print(f"pair {k + 1}, {mode}: {r['wall']:.1f} s (start-up {r['startup']:.1f} s, rows' own time summed "
@@ -102,8 +118,9 @@ def main() -> None:
               f"{statistics.median(r['startup'] for r in rs):.1f} | "
               f"{statistics.median(max(r['rss_mib']) for r in rs):.0f} | "
               f"{', '.join(format(r['load'][0], '.2f') for r in rs)} |")
-    print(f"\nspeed-up serial / cluster: {ser / clu:.2f} (ideal {args.workers}); class counts identical in every "
-          f"run: {same} {runs['serial'][0]['counts']}")
+    ref = statistics.median(r["speedup"] for r in runs["reference"])
+    print(f"\nspeed-up serial / cluster: {ser / clu:.2f} (ideal {args.workers}; the machine's own, {args.workers} "
+          f"plain processes at once: {ref:.2f}); class counts identical in every run: {same} {runs['serial'][0]['counts']}")
 
 
 if __name__ == "__main__":
