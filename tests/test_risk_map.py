@@ -179,7 +179,6 @@ def dask_cluster(tmp_path):
         log.close()
 
 
-@pytest.mark.slow
 def test_real_cluster_through_the_cli_survives_a_killed_worker(dask_cluster, tmp_path):
     addr, procs = dask_cluster
     problem = tmp_path / "bautin_map.py"
