@@ -8,7 +8,7 @@ from typing import Callable
 
 from casquealer.core.errors import CasquealerError, ParameterError
 from casquealer.core.system import System
-from casquealer.models.brake import BrakeModel
+from casquealer.models.brake import BrakeModel, EmbeddedBrakeModel
 from casquealer.models.joints.laws import PAPER_JOINTS
 from casquealer.models.oscillators import BautinOscillator, VanDerPol
 
@@ -21,7 +21,7 @@ MODELS: dict[str, Callable[..., System]] = {
     "bautin": lambda **p: BautinOscillator(**p),
 }
 
-_CLASSES: dict[str, type[System]] = {cls.__name__: cls for cls in (BrakeModel, VanDerPol, BautinOscillator)}
+_CLASSES: dict[str, type[System]] = {cls.__name__: cls for cls in (BrakeModel, EmbeddedBrakeModel, VanDerPol, BautinOscillator)}
 
 
 def model_names() -> list[str]:
