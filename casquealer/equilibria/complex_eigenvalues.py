@@ -33,7 +33,18 @@ from casquealer.core.system import System
 from casquealer.equilibria.hopf import HopfPoint, normalise_mode
 from casquealer.equilibria.linear import check_range
 
-__all__ = ["ComplexMode", "CEAResult", "complex_eigenvalues", "cea_hopf_points", "linear_structure"]
+__all__ = ["ComplexMode", "CEAResult", "complex_eigenvalues", "cea_hopf_points", "linear_structure", "is_large",
+           "band_around"]
+
+
+def is_large(model: System) -> bool:
+    """Whether the model is a matrix model above its symbolic limit (linear stability by CEA only)."""
+    return getattr(model, "n", 0) > getattr(model, "symbolic_limit", math.inf)
+
+
+def band_around(omega: float, width: float = 0.5) -> tuple[float, float]:
+    """The band (1 - width, 1 + width) omega around a frequency."""
+    return (max(0.0, (1 - width) * abs(omega)), (1 + width) * abs(omega))
 
 
 def linear_structure(model: System, **overrides: float) -> tuple[sp.csc_matrix, sp.csc_matrix, sp.csc_matrix,

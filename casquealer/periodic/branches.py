@@ -33,6 +33,7 @@ from casquealer.continuation.results import SpecialPoint, join_runs
 from casquealer.continuation.spectral_events import ArcPoint, ArcSegment, Crossing, detect_crossings, index_after
 from casquealer.core.errors import CasquealerError, ConvergenceError, ParameterError, warn_user
 from casquealer.core.system import System
+from casquealer.equilibria.complex_eigenvalues import band_around, cea_hopf_points, complex_eigenvalues, is_large
 from casquealer.equilibria.hopf_search import hopf_points
 from casquealer.equilibria.linear import eigenvalues
 from casquealer.periodic.discretisation import Discretisation, PeriodicEquations, StartPlan
@@ -491,7 +492,8 @@ def on_equilibrium(branch: Branch, i: int) -> bool:
     return (i == 0 and ends[0]) or (i == len(branch) - 1 and ends[1])
 
 
-def _criticality(base: System, param: str, p_h: float, params: np.ndarray, state: np.ndarray) -> str:
+def _criticality(base: System, param: str, p_h: float, params: np.ndarray, state: np.ndarray,
+                 omega: float | None = None) -> str:
     """Super- or subcritical from the side of the Hopf point the branch grows into: a branch on
     the side where the equilibrium (``state`` at the Hopf point) is unstable is supercritical
     (generic Hopf bifurcation)."""
@@ -503,7 +505,11 @@ def _criticality(base: System, param: str, p_h: float, params: np.ndarray, state
         return "degenerate"
     probe = p_h + np.sign(off[moved[0]]) * 1e-4 * max(1.0, abs(p_h))
     y0 = state if np.any(state) else None
-    return "supercritical" if eigenvalues(base, y0, **{param: probe}).real.max() > 0 else "subcritical"
+    if is_large(base) and omega is not None:  # a large matrix model: its modes near the Hopf frequency
+        top = max(m.growth_rate for m in complex_eigenvalues(base, band_around(omega), **{param: probe}).modes)
+    else:
+        top = eigenvalues(base, y0, **{param: probe}).real.max()
+    return "supercritical" if top > 0 else "subcritical"
 
 
 def _end_hopf_point(base, param, p_prev, p_end, omega_est, y_guess):
@@ -513,7 +519,11 @@ def _end_hopf_point(base, param, p_prev, p_end, omega_est, y_guess):
     half = max(abs(p_end - p_prev), 1e-6 * max(1.0, abs(p_end)))
     mid = 0.5 * (p_prev + p_end)
     try:
-        hps = hopf_points(base, param, (mid - 2 * half, mid + 2 * half), n=21, y0=y_guess if np.any(y_guess) else None)
+        if is_large(base):
+            hps = cea_hopf_points(base, param, (mid - 2 * half, mid + 2 * half), band_around(omega_est), n=3)
+        else:
+            hps = hopf_points(base, param, (mid - 2 * half, mid + 2 * half), n=21,
+                              y0=y_guess if np.any(y_guess) else None)
     except ConvergenceError:
         hps = []
     if hps:
@@ -546,9 +556,9 @@ def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed
         p_h = float(start.value if start.param == param else base.param(param))
         special.insert(0, SpecialPoint("hopf", p_h, 0, X[0], {"omega": float(start.omega),
                                                              "criticality": _criticality(base, param, p_h, params,
-                                                                                         start.state),
+                                                                                         start.state, start.omega),
                                                              "note": "branch starts at this Hopf point"}))
-    dofs = list(getattr(base, "dof_names", base.state_names))
+    measure, dofs = measured_dofs(base, measure)
     amps = {"first": {d: np.empty(len(X)) for d in dofs}, "peak": {d: np.empty(len(X)) for d in dofs}}
     strain = np.empty(len(X))
     for i, x in enumerate(X):
@@ -563,6 +573,22 @@ def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed
     meta.update(meta_extra)
     clean = [{k: v for k, v in s.items() if k != "residual_history"} for s in stats]
     return Branch(param, params, omega, X, amps, strain, clean, special, meta, model=base)
+
+
+def measured_dofs(base: System, measure):
+    """(measure, DOF names) of a branch: the model's ``measured_dofs`` where it names some (a large
+    matrix model: its joints' DOFs), the measure then restricted to them where it gives every DOF."""
+    names = list(getattr(base, "dof_names", base.state_names))
+    keep = list(getattr(base, "measured_dofs", names))
+    if keep == names:
+        return measure, names
+    position = {d: i for i, d in enumerate(names)}
+    idx = np.array([position[d] for d in keep], int)
+
+    def restricted(x):
+        f, pk, strain = measure(x)
+        return (f[idx], pk[idx], strain) if len(f) == len(names) else (f, pk, strain)
+    return restricted, keep
 
 
 def _kept_special_points(special, measure, omega_of, dofs, amps, n):

@@ -27,9 +27,12 @@ from casquealer.core.errors import CasquealerError, ParameterError
 from casquealer.core.registry import DISCRETISATIONS
 from casquealer.core.system import System
 from casquealer.equilibria.hopf import HopfPoint
+from casquealer.models.matrix_model import MatrixModel
 from casquealer.models.mechanical import MechanicalModel
 from casquealer.periodic.discretisation import Discretisation, StartPlan, orbit_samples, start_model
 from casquealer.periodic.floquet import FloquetResult
+from casquealer.periodic.hb.condensed import CondensedHBEquations, condense_above
+from casquealer.periodic.hb.condensed_hill import condensed_point_floquet, condensed_stability_meta
 from casquealer.periodic.hb.equations import HBEquations
 from casquealer.periodic.hb.first_order import (
     FirstOrderHBEquations,
@@ -95,6 +98,11 @@ class HarmonicBalance(Discretisation):
         describing functions (the exact HB {1}); or by the exact single-loop closure of a
         Jenkins joint (:class:`~casquealer.periodic.hb.jenkins_exact.ExactJenkinsHB`, any
         harmonics; started from a point of an HB branch).
+    condense : bool, optional
+        For a :class:`~casquealer.models.matrix_model.MatrixModel`: eliminate the linear DOFs
+        harmonic by harmonic and solve for the joints' coefficients only
+        (:class:`~casquealer.periodic.hb.condensed.CondensedHBEquations`). Default: above
+        :func:`~casquealer.periodic.hb.condensed.condense_above` DOFs.
     """
 
     harmonics: tuple = (1,)
@@ -103,6 +111,7 @@ class HarmonicBalance(Discretisation):
     phase: str = "integral"
     phase_dof: Any = None
     forces: str = "aft"
+    condense: bool | None = None
 
     def __post_init__(self):
         if isinstance(self.harmonics, System):
@@ -122,7 +131,7 @@ class HarmonicBalance(Discretisation):
     # -- record ---------------------------------------------------------------------------------
     def record(self) -> dict:
         return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
-                "phase_dof": self.phase_dof, "phase": self.phase, "forces": self.forces}
+                "phase_dof": self.phase_dof, "phase": self.phase, "forces": self.forces, "condense": self.condense}
 
     @classmethod
     def from_record(cls, record: dict) -> "HarmonicBalance":
@@ -130,7 +139,7 @@ class HarmonicBalance(Discretisation):
         existed get its value of then (phase: the DOF condition, forces: AFT)."""
         forces = "exact" if "closure" in record else record.get("forces", "aft")
         return cls(tuple(record["harmonics"]), record.get("n_time"), record.get("constant"),
-                   record.get("phase", "dof"), record.get("phase_dof"), forces)
+                   record.get("phase", "dof"), record.get("phase_dof"), forces, record.get("condense"))
 
     # -- binding ------------------------------------------------------------------------------------
     def bind(self, model: System, param: str | None = None, point: int | None = None,
@@ -138,6 +147,9 @@ class HarmonicBalance(Discretisation):
         """The HB equations of ``model`` (free parameter ``param``): :class:`HBEquations` of a
         MechanicalModel, :class:`FirstOrderHBEquations` of any other System (AFT only)."""
         k = self.phase_dof if phase_dof is None else phase_dof
+        if self.condensed(model):
+            return CondensedHBEquations(model, self.harmonics, self.constant, self.n_time, 0 if k is None else int(k),
+                                        self.phase, param=param, method=self)
         if not isinstance(model, MechanicalModel):
             return self._bind_first_order(model, param, 0 if k is None else k)
         if self.forces == "exact":
@@ -146,11 +158,29 @@ class HarmonicBalance(Discretisation):
         return HBEquations(model, self.harmonics, self.constant, self.n_time, 0 if k is None else k, self.phase,
                            self.forces, param=param, method=self)
 
+    def condensed(self, model: System) -> bool:
+        """Whether ``model`` is solved by the condensed HB (a matrix model, ``condense`` or its size)."""
+        if not isinstance(model, MatrixModel):
+            if self.condense:
+                raise ParameterError(f"condense=True needs a matrix model (cq.MatrixModel); {model.describe()} is not one")
+            return False
+        use = model.n > condense_above() if self.condense is None else bool(self.condense)
+        if use and self.forces != "aft":
+            raise ParameterError(f"the condensed HB computes the joint forces by AFT (forces='aft'), got "
+                                 f"forces={self.forces!r}; or give condense=False")
+        return use
+
     def branch_stability(self, equations: HBEquations | FirstOrderHBEquations, branch: Branch, datas: list):
         """Floquet multipliers along an HB branch (:func:`~casquealer.periodic.hb.stability.hb_branch_stability`;
         first-order systems: :func:`~casquealer.periodic.hb.first_order.first_order_stability_results`)."""
         if isinstance(equations, FirstOrderHBEquations):
             return first_order_stability_results(branch, equations)
+        if isinstance(equations, CondensedHBEquations):
+            import time
+
+            t0 = time.perf_counter()
+            res = [condensed_point_floquet(equations, x) for x in branch.x]
+            return res, condensed_stability_meta(res, time.perf_counter() - t0)
         return hb_stability_results(branch, equations.model, equations)
 
     def point_floquet(self, equations: HBEquations | FirstOrderHBEquations, x: np.ndarray, data) -> FloquetResult:
@@ -158,11 +188,15 @@ class HarmonicBalance(Discretisation):
         :func:`~casquealer.periodic.hb.first_order.first_order_point_floquet`)."""
         if isinstance(equations, FirstOrderHBEquations):
             return first_order_point_floquet(equations, x)
+        if isinstance(equations, CondensedHBEquations):
+            return condensed_point_floquet(equations, x)
         if self.forces == "exact":
             raise CasquealerError("the exact Jenkins closure has no Floquet multipliers of its own")
         return hb_point_floquet(equations, x)
 
     def stability_meta(self, equations, results: list, elapsed: float) -> dict:
+        if isinstance(equations, CondensedHBEquations):
+            return condensed_stability_meta(results, elapsed)
         nonsmooth = isinstance(equations.model, MechanicalModel) and bool(equations.model.n_internal)
         return hb_stability_meta(results, equations.model.n_states, elapsed, nonsmooth)
 
@@ -179,6 +213,8 @@ class HarmonicBalance(Discretisation):
     # -- starts ---------------------------------------------------------------------------------------
     def prepare(self, model: System, param: str, start: Any, options) -> StartPlan:
         model.param_index(param)
+        if self.condensed(model):
+            return self._prepare_condensed(model, param, start, options)
         if not isinstance(model, MechanicalModel):
             return self._prepare_first_order(model, param, start, options)
         if self.forces == "exact":
@@ -206,6 +242,42 @@ class HarmonicBalance(Discretisation):
 
         def start_check(x):
             if np.linalg.norm(x[:-2]) < 1e-6 * guess_norm:
+                return ("the start point collapsed to the equilibrium (trivial solution q = 0): no periodic "
+                        "solution near the guess")
+            return None
+
+        hopf = isinstance(start, HopfPoint)
+        return StartPlan(E, x0, E.data_value(x0), base, hopf, start_row if hopf else None, start_check)
+
+    def _prepare_condensed(self, model: MatrixModel, param: str, start: Any, options) -> StartPlan:
+        """The start of a condensed branch: at a Hopf point, the joints' deflections of the mode
+        (amplitude fixed, parameter free); from an orbit, the coefficients of its joint deflections."""
+        base = start_model(model, start)
+        A = model.connections
+        if isinstance(start, HopfPoint):
+            phi = np.asarray(start.eigenvector, complex)[: model.n_dof]
+            u = np.asarray(A.T @ phi).ravel()
+            k = self.phase_dof if isinstance(self.phase_dof, (int, np.integer)) else int(np.argmax(np.abs(u)))
+            E = self.bind(base, param, phase_dof=k)
+            amp = 1e-3 if options.start_amplitude is None else float(options.start_amplitude)
+            c0, omega0 = E.from_mode(phi, amp), start.omega
+        else:
+            if isinstance(start, PointOnBranch):
+                start = start.branch.orbit(start.index)
+            E0 = self.bind(base, param, phase_dof=0)
+            Y, omega0 = orbit_samples(start, max(256, 4 * E0.n_time))
+            u = np.asarray(Y[:, : model.n_dof] @ A)
+            k = self.phase_dof if isinstance(self.phase_dof, (int, np.integer)) else \
+                int(np.argmax(np.abs(np.fft.rfft(u, axis=0)[1])))
+            E = self.bind(base, param, phase_dof=k)
+            c0 = E.from_samples(u)
+        x0 = np.concatenate([c0, [omega0, base.param(param)]])
+        start_row = np.zeros(len(x0))
+        start_row[E.coef_index("a", E.harmonics[0], E.phase_dof)] = 1.0
+        size0 = np.linalg.norm(c0)
+
+        def start_check(x):
+            if np.linalg.norm(x[:-2]) < 1e-6 * size0:
                 return ("the start point collapsed to the equilibrium (trivial solution q = 0): no periodic "
                         "solution near the guess")
             return None

@@ -1,0 +1,495 @@
+"""Harmonic balance condensed onto the joints: large linear structures with a few nonlinear DOFs.
+
+For a matrix model (:class:`~casquealer.models.matrix_model.MatrixModel`) the HB equations of paper
+eq. (C.4), harmonic by harmonic in complex form (q(t) = Re sum_h q_h e^{i h omega t}, q_h = a_h - i b_h),
+
+    H_h(omega) q_h + A f_h(u) = f_ext,h,   H_h(omega) = K + N - (h omega)^2 M + i h omega (D + G)
+
+(eq. C.5; the paper prints m omega^2 M for (m omega)^2 M), are linear in the structural DOFs: with
+the joint deflections u = A^T q as the unknowns, q_h = H_h^{-1} (f_ext,h - A f_h(u)) and
+
+    r_h = u_h + R_h(omega) f_h(u) - A^T H_h^{-1} f_ext,h = 0,   R_h = A^T H_h(omega)^{-1} A,
+
+a system of size (joints x coefficients) whatever n. The joint forces' coefficients f_h(u) come
+from the AFT of the joint laws as in :mod:`casquealer.periodic.hb.equations` (CasADi, exact
+derivatives in u, omega and the joint parameters); the receptances R_h from one sparse complex LU
+of H_h per harmonic and evaluation (:func:`scipy.sparse.linalg.splu`), with the exact derivatives
+
+    dR_h/domega = -Y_h^T (dH_h/domega) Z_h,   dH_h/domega = -2 h^2 omega M + i h (D + G),
+    dR_h/dp = -Y_h^T (dH_h/dp) Z_h   (a structural parameter, affine in the matrices),
+
+Z_h = H_h^{-1} A and Y_h = H_h^{-T} A (the same LU). The constant term uses H_0 = K + N. Phase
+condition and closures as the full HB. Stability: :mod:`casquealer.periodic.hb.condensed_hill`.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from casquealer.core.errors import CasquealerError, ConvergenceError, ParameterError
+from casquealer.core.linear_solve import append_row, solve_linear
+from casquealer.core.system import ParamSymbols
+from casquealer.periodic.discretisation import PeriodicEquations
+from casquealer.periodic.hb.equations import (coefficients_from_samples, default_n_time, derivative_matrix,
+                                              dft_matrices, fourier_basis, phase_normalised)
+from casquealer.periodic.measures import N_MEASURE, signal_measures
+from casquealer.periodic.orbit import PeriodicOrbit
+
+__all__ = ["CondensedHBEquations", "CondensedResidual", "DynamicStiffness"]
+
+
+class DynamicStiffness:
+    """The structure of a matrix model at given parameter values: K + N, D + G, M (CSC) and the
+    per-harmonic factorisations of H_h(omega) (module docstring)."""
+
+    def __init__(self, model, values: dict):
+        S = model.sparse_matrices(**values)
+        self.M, self.Kc, self.Cc = S["M"], sp.csc_matrix(S["K"] + S["N"]), sp.csc_matrix(S["D"] + S["G"])
+        self.A = model.connections
+        self.Ad = np.asarray(self.A.toarray(), complex)
+        self.n = self.M.shape[0]
+
+    def H(self, h: int, omega: float) -> sp.csc_matrix:
+        hw = h * omega
+        if h == 0:
+            return sp.csc_matrix(self.Kc, dtype=complex)
+        return sp.csc_matrix(self.Kc - hw * hw * self.M + 1j * hw * self.Cc, dtype=complex)
+
+    def factor(self, h: int, omega: float):
+        try:
+            return spla.splu(self.H(h, omega))
+        except RuntimeError as exc:
+            raise ConvergenceError(f"condensed HB: the dynamic stiffness H_{h} is singular at omega = {omega:g} "
+                                   f"({exc}): the linear structure without its joints resonates there") from None
+
+    def dH_domega(self, h: int, omega: float, Z: np.ndarray) -> np.ndarray:
+        """(dH_h/domega) Z."""
+        if h == 0:
+            return np.zeros_like(Z)
+        return -2.0 * h * h * omega * (self.M @ Z) + 1j * h * (self.Cc @ Z)
+
+
+class CondensedResidual:
+    """The residual of the condensed HB in the form of the continuation engine (r, dense J)."""
+
+    sparse = False
+    has_data = True
+
+    def __init__(self, equations: "CondensedHBEquations"):
+        self.E = equations
+        self.n = equations.n_x + 2
+        self.m = equations.n_x + 1
+        self.orbit_size = equations.n_x
+
+    def evaluate(self, x: np.ndarray, data=None):
+        return self.E.evaluate(np.asarray(x, float), data, jacobian=True)
+
+    def residual(self, x: np.ndarray, data=None) -> np.ndarray:
+        return self.E.evaluate(np.asarray(x, float), data, jacobian=False)[0]
+
+    def solve_bordered(self, J, extra_rows: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        return solve_linear(append_row(J, np.ravel(extra_rows)), rhs)
+
+    def tolerance_scale(self, x: np.ndarray) -> float:
+        return max(1.0, float(np.max(np.abs(x[:self.orbit_size])))) if self.orbit_size else 1.0
+
+    def ipopt_correct(self, *args, **kwargs):
+        raise CasquealerError("the condensed HB is corrected by Newton's method (solver='newton'); IPOPT needs the "
+                              "uncondensed HB (HarmonicBalance(..., condense=False))")
+
+
+class CondensedHBEquations(PeriodicEquations):
+    """HB of a matrix model condensed onto its joints (module docstring).
+
+    Unknowns ``x = [joint coefficients, omega, param]``, the coefficients ordered as ``U[j, i]``
+    (coefficient j = c0, a_h1, b_h1, ... of joint i), flattened row-major.
+
+    Parameters
+    ----------
+    model : MatrixModel
+    harmonics, constant, n_time, phase :
+        As :class:`~casquealer.periodic.hb.equations.HBEquations`.
+    phase_joint : int
+        The joint of the ``phase="dof"`` condition and of a start's amplitude.
+    param : str, optional
+    """
+
+    smooth_residual = True
+    relative_tolerance = True
+
+    def __init__(self, model, harmonics: Sequence[int] = (1,), constant: bool | None = None,
+                 n_time: int | None = None, phase_joint: int = 0, phase: str = "integral",
+                 param: str | None = None, method=None):
+        if not hasattr(model, "connections"):
+            raise CasquealerError("the condensed HB needs a matrix model (cq.MatrixModel)")
+        if not model.attachments:
+            raise CasquealerError("the condensed HB needs at least one joint")
+        hs = sorted({int(h) for h in harmonics})
+        has0 = bool(hs) and hs[0] == 0
+        hs = [h for h in hs if h > 0]
+        if not hs:
+            raise ParameterError("harmonic balance needs at least one harmonic > 0")
+        if constant is None:
+            odd = all(type(j).__name__ == "PolynomialJoint" for j in model.joints)
+            constant = has0 or bool(np.any(model.static_load != 0)) or not odd
+        self.model, self.harmonics, self.constant = model, tuple(hs), bool(constant)
+        self.n_joints = len(model.attachments)
+        smooth = all(j.smooth for j in model.joints)
+        self.n_time = int(n_time or default_n_time(hs, smooth))
+        if self.n_time < 2 * max(hs) + 1:
+            raise ParameterError(f"n_time = {self.n_time} cannot resolve harmonic {max(hs)} (needs > {2 * max(hs)})")
+        if phase not in ("integral", "dof"):
+            raise ParameterError(f"phase must be 'integral' or 'dof', got {phase!r}")
+        self.phase, self.phase_dof = phase, int(phase_joint)
+        if not 0 <= self.phase_dof < self.n_joints:
+            raise ParameterError(f"phase joint {phase_joint!r} is not one of the {self.n_joints} joints")
+        self.n_coef = (1 if self.constant else 0) + 2 * len(hs)
+        self.n_x = self.n_coef * self.n_joints
+        self.E, self.Ed, self.P = dft_matrices(self.harmonics, self.constant, self.n_time)
+        if param is not None:
+            model.param_index(param)
+        self.param, self.method = param, method
+        self._structure: tuple | None = None
+        self.smooth_residual = smooth
+
+    # -- bookkeeping ---------------------------------------------------------------------------------
+    @property
+    def n_coef_total(self) -> int:
+        return self.n_x
+
+    def coef_index(self, kind: str, h: int, joint: int) -> int:
+        """Index in x of coefficient ``kind`` ('c', 'a' or 'b') of harmonic h of a joint."""
+        if kind == "c":
+            if not self.constant:
+                raise KeyError("no constant term")
+            j = 0
+        else:
+            j = (1 if self.constant else 0) + 2 * self.harmonics.index(h) + (0 if kind == "a" else 1)
+        return j * self.n_joints + joint
+
+    def coefficients(self, x: np.ndarray) -> np.ndarray:
+        """Joint coefficient matrix U (n_coef, n_joints)."""
+        return np.asarray(x[:self.n_x]).reshape(self.n_coef, self.n_joints)
+
+    def _rows(self, h: int) -> tuple[int, int]:
+        j = (1 if self.constant else 0) + 2 * self.harmonics.index(h)
+        return j, j + 1
+
+    # -- the joint forces (AFT, CasADi) ------------------------------------------------------------------
+    def _force_function(self) -> ca.Function:
+        key = ("condensed_aft", self.harmonics, self.constant, self.n_time)
+        cache = self.model.structure_cache
+        if key not in cache:
+            model = self.model
+            c = ca.SX.sym("c", self.n_x)
+            w = ca.SX.sym("w")
+            p = ca.SX.sym("p", len(model.param_names))
+            X = ca.reshape(c, self.n_joints, self.n_coef).T
+            Us = ca.mtimes(ca.DM(self.E), X)
+            Uds = w * ca.mtimes(ca.DM(self.Ed), X)
+            psym = ParamSymbols(model.param_names, p)
+            Fs = ca.horzcat(*[att.joint.periodic_force(Us[:, j], Uds[:, j], psym)
+                              for j, att in enumerate(model.attachments)])
+            F = ca.reshape(ca.mtimes(ca.DM(self.P), Fs).T, -1, 1)
+            cache[key] = ca.Function("aft", [c, w, p], [F, ca.jacobian(F, c), ca.jacobian(F, w), ca.jacobian(F, p)])
+        return cache[key]
+
+    def _structure_at(self, pv: np.ndarray) -> DynamicStiffness:
+        names = self.model.param_names
+        sv = tuple(float(pv[names.index(k)]) for k in self.model.structural_params)
+        if self._structure is None or self._structure[0] != sv:
+            self._structure = (sv, DynamicStiffness(self.model, dict(zip(self.model.structural_params, sv))))
+        return self._structure[1]
+
+    def _params(self, x: np.ndarray, data) -> np.ndarray:
+        n_p = len(self.model.param_names)
+        pv = (self.model.param_vector() if data is None else np.asarray(data, float)[:n_p]).copy()
+        if self.param is not None:
+            pv[self.model.param_index(self.param)] = x[-1]
+        return pv
+
+    # -- the residual ---------------------------------------------------------------------------------------
+    def evaluate(self, x: np.ndarray, data=None, jacobian: bool = True):
+        """(r, J) of the condensed residual [r_h for every harmonic; phase condition] at
+        x = [U, omega, param] (J: None without ``jacobian``)."""
+        nj, nx = self.n_joints, self.n_x
+        omega = float(x[nx])
+        pv = self._params(x, data)
+        S = self._structure_at(pv)
+        F, dFc, dFw, dFp = (np.asarray(v, float) for v in self._force_function()(x[:nx], omega, pv))
+        F, dFw = F.ravel(), dFw.ravel()
+        U = x[:nx]
+        r = np.empty(nx + 1)
+        J = np.zeros((nx + 1, nx + 2)) if jacobian else None
+        structural = self.param is not None and self.param in self.model.structural_params
+        dmats = self.model.derivative_matrices(self.param) if structural else {}
+        ip = self.model.param_index(self.param) if self.param is not None else None
+        terms = ([(0, 0, None)] if self.constant else []) + [(h,) + self._rows(h) for h in self.harmonics]
+        for term in terms:
+            h = term[0]
+            if h == 0:
+                ia = np.arange(nj)
+                f = F[ia].astype(complex)
+                df_c, df_w = dFc[ia].astype(complex), dFw[ia].astype(complex)
+                df_p = dFp[ia].astype(complex)
+                u = U[ia].astype(complex)
+            else:
+                ia = np.arange(term[1] * nj, term[1] * nj + nj)
+                ib = ia + nj
+                f = F[ia] - 1j * F[ib]
+                df_c, df_w, df_p = dFc[ia] - 1j * dFc[ib], dFw[ia] - 1j * dFw[ib], dFp[ia] - 1j * dFp[ib]
+                u = U[ia] - 1j * U[ib]
+            lu = S.factor(h, omega)
+            Z = lu.solve(S.Ad)
+            R = S.A.T @ Z
+            res = u + R @ f
+            fext = self.model.static_load if h == 0 else None
+            if fext is not None and np.any(fext):
+                z0 = lu.solve(fext.astype(complex))
+                res = res - S.A.T @ z0
+            if jacobian:
+                Y = lu.solve(S.Ad, trans="T")
+                du = np.zeros((nj, nx), complex)
+                if h == 0:
+                    du[np.arange(nj), ia] = 1.0
+                else:
+                    du[np.arange(nj), ia] = 1.0
+                    du[np.arange(nj), ib] = -1j
+                Jc = du + R @ df_c
+                Jw = R @ df_w + (-(Y.T @ S.dH_domega(h, omega, Z))) @ f
+                Jp = R @ df_p[:, ip] if ip is not None else np.zeros(nj, complex)
+                if dmats:
+                    dH = _dH_dp(dmats, h * omega, S.n)
+                    dHZ = dH @ Z
+                    Jp = Jp - (Y.T @ dHZ) @ f
+                    if fext is not None and np.any(fext):
+                        Jp = Jp + Y.T @ (dH @ z0)
+            if h == 0:
+                r[ia] = res.real
+                if jacobian:
+                    J[ia, :nx], J[ia, nx], J[ia, nx + 1] = Jc.real, Jw.real, Jp.real
+            else:
+                r[ia], r[ib] = res.real, -res.imag
+                if jacobian:
+                    J[ia, :nx], J[ia, nx], J[ia, nx + 1] = Jc.real, Jw.real, Jp.real
+                    J[ib, :nx], J[ib, nx], J[ib, nx + 1] = -Jc.imag, -Jw.imag, -Jp.imag
+        if self.phase == "integral":
+            n_p = len(self.model.param_names)
+            ref = self._shift_matrix() @ np.asarray(data, float)[n_p:n_p + nx]
+            r[nx] = U @ ref
+            if jacobian:
+                J[nx, :nx] = ref
+        else:
+            k = self.coef_index("b", self.harmonics[0], self.phase_dof)
+            r[nx] = U[k]
+            if jacobian:
+                J[nx, k] = 1.0
+        return r, J
+
+    def _shift_matrix(self) -> np.ndarray:
+        return np.kron(derivative_matrix(self.harmonics, self.constant), np.eye(self.n_joints))
+
+    def structure_coefficients(self, x: np.ndarray, dofs: np.ndarray | None = None) -> np.ndarray:
+        """Complex amplitudes q_h of the structural DOFs (rows: the constant term if any, then each
+        harmonic; columns: ``dofs``, default all) recovered from the joints' coefficients:
+        q_h = H_h^{-1} (f_ext,h - A f_h)."""
+        nj, nx = self.n_joints, self.n_x
+        omega = float(x[nx])
+        pv = self._params(x, None)
+        S = self._structure_at(pv)
+        F = np.asarray(self._force_function()(x[:nx], omega, pv)[0], float).ravel()
+        rows = []
+        if self.constant:
+            rows.append(S.factor(0, omega).solve((self.model.static_load - S.A @ F[:nj]).astype(complex)))
+        for h in self.harmonics:
+            ja = self._rows(h)[0]
+            f = F[ja * nj:(ja + 1) * nj] - 1j * F[(ja + 1) * nj:(ja + 2) * nj]
+            rows.append(S.factor(h, omega).solve(-(S.Ad @ f)))
+        Q = np.array(rows)
+        return Q if dofs is None else Q[:, dofs]
+
+    # -- data, starts -------------------------------------------------------------------------------------
+    def data_value(self, x_ref: np.ndarray, pv: np.ndarray | None = None) -> np.ndarray:
+        pv = self.model.param_vector() if pv is None else np.asarray(pv, float)
+        return np.concatenate([pv, np.asarray(x_ref, float)[:self.n_x]]) if self.phase == "integral" else pv
+
+    def from_mode(self, phi_q: np.ndarray, amplitude: float) -> np.ndarray:
+        """Joint coefficients of q(t) = amplitude Re(phi e^{i omega t}) (phi of unit norm) with the
+        phase rotated so that the phase joint's deflection is a cosine."""
+        phi = np.asarray(phi_q, complex)
+        phi = phi / np.linalg.norm(phi)
+        u = np.asarray(self.model.connections.T @ phi).ravel()
+        k = self.phase_dof
+        if abs(u[k]) < 1e-14:
+            raise CasquealerError(f"joint {k} does not deflect in this mode; pick another phase joint")
+        u = amplitude * u * (abs(u[k]) / u[k])
+        c = np.zeros(self.n_x)
+        h1 = self.harmonics[0]
+        for i in range(self.n_joints):
+            c[self.coef_index("a", h1, i)] = u[i].real
+            c[self.coef_index("b", h1, i)] = -u[i].imag
+        return c
+
+    def from_samples(self, u: np.ndarray) -> np.ndarray:
+        """Joint coefficients from uniform samples u (n, n_joints) of the joints' deflections."""
+        return coefficients_from_samples(u, self.harmonics, self.constant, self.phase_dof).ravel()
+
+    # -- measures -------------------------------------------------------------------------------------------
+    def _dof_indices(self) -> np.ndarray:
+        names = self.model.measured_dofs
+        if len(names) == self.model.n:
+            return np.arange(self.model.n)
+        return np.asarray(self.model.joint_dofs)
+
+    def measures(self, x: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """(first-harmonic amplitudes, half peak-to-peak, u_HB) at the model's measured DOFs, from the
+        structure's coefficients recovered from the joints' (u_HB with the full first harmonic)."""
+        n = n or N_MEASURE
+        Q = self.structure_coefficients(x)
+        dofs = self._dof_indices()
+        th = 2 * np.pi * np.arange(n) / n
+        B = fourier_basis(self.harmonics, self.constant, th)
+        coef = self._real_coefficients(Q[:, dofs])
+        first, peak, _ = signal_measures(B @ coef)
+        q1 = Q[(1 if self.constant else 0) + self.harmonics.index(1)] if 1 in self.harmonics else np.zeros(Q.shape[1])
+        nrm = np.linalg.norm(q1)
+        a = np.asarray(self.model.connections[:, 0].toarray()).ravel()
+        strain = float(abs(a @ q1) / nrm) if nrm > 0 else float("nan")
+        return first, peak, strain
+
+    def _real_coefficients(self, Q: np.ndarray) -> np.ndarray:
+        rows = [Q[0].real] if self.constant else []
+        for i in range(len(self.harmonics)):
+            z = Q[(1 if self.constant else 0) + i]
+            rows += [z.real, -z.imag]
+        return np.array(rows)
+
+    # -- the discretisation interface --------------------------------------------------------------------------
+    def problem(self) -> CondensedResidual:
+        return CondensedResidual(self)
+
+    def symbolic(self):
+        raise CasquealerError("the condensed HB has no symbolic residual (fold curves, extended systems): use "
+                              "HarmonicBalance(..., condense=False) on a small model")
+
+    def param_slots(self, names) -> list[int]:
+        return [self.model.param_index(n) for n in names]
+
+    def omega(self, x: np.ndarray) -> float:
+        return float(x[-2])
+
+    def period_of(self, x: np.ndarray) -> float:
+        return float(2 * np.pi / x[-2])
+
+    def weights(self, param_weight: float = 1.0) -> np.ndarray:
+        w = np.ones(self.n_x + 2)
+        w[-1] = param_weight
+        return w
+
+    def orbit_size(self, x: np.ndarray) -> float:
+        return float(np.linalg.norm(x[:-2]))
+
+    def deviation(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x[:-2])
+
+    def deviation_weights(self) -> np.ndarray:
+        return np.ones(self.n_x)
+
+    def max_abs(self, x: np.ndarray) -> float:
+        return float(np.max(np.abs(x[:-2])))
+
+    def defect(self, x: np.ndarray) -> float:
+        """|u_H| / |u| of the highest harmonic of the joints' deflections (NaN for one harmonic)."""
+        if len(self.harmonics) == 1:
+            return float("nan")
+        U = self.coefficients(x)
+        return float(np.linalg.norm(U[-2:]) / max(np.linalg.norm(U), 1e-300))
+
+    def shape(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x[:self.n_x])
+
+    def invariant(self, param_weight: float, x0: np.ndarray):
+        w = self.weights(param_weight)
+
+        def weighted(x):
+            U = self.coefficients(x)
+            Z = np.array([U[self._rows(h)[0]] - 1j * U[self._rows(h)[1]] for h in self.harmonics])
+            f = phase_normalised(Z, self.harmonics, self.phase_dof).ravel()
+            v = np.concatenate([f.real, f.imag, np.asarray(x[-2:], float)])
+            v[-2:] *= np.sqrt(w[-2:])
+            return v
+        return weighted
+
+    def at_equilibrium(self, x: np.ndarray, value: float, omega: float) -> np.ndarray:
+        x = np.zeros_like(x)
+        x[-2:] = omega, value
+        return x
+
+    def equilibrium_of(self, x: np.ndarray, value: float | None = None) -> np.ndarray:
+        """The equilibrium (the origin without static load; else the constant term's structure)."""
+        y = np.zeros(self.model.n_states)
+        if np.any(self.model.static_load):
+            y[:self.model.n] = self.structure_coefficients(x)[0].real
+        return y
+
+    def pack(self, orbit) -> np.ndarray:
+        _, Y = orbit.sample(max(256, 4 * self.n_time))
+        u = Y[:, :self.model.n] @ self.model.connections
+        c = self.from_samples(np.asarray(u))
+        value = orbit.system.param(self.param) if orbit.system is not None else self.model.param(self.param)
+        return np.concatenate([c, [2 * np.pi / orbit.period, value]])
+
+    def orbit(self, x: np.ndarray) -> PeriodicOrbit:
+        """The orbit of x with every structural DOF (recovered from the joints' coefficients): its
+        Fourier series, evaluated exactly at any time (internal joint states zero)."""
+        m = self.model if self.param is None else self.model.with_params(**{self.param: float(x[-1])})
+        omega = float(x[-2])
+        X = self._real_coefficients(self.structure_coefficients(x))
+        nd = m.n_dof
+
+        def state(tau):
+            tau = np.atleast_1d(np.asarray(tau, float))
+            th = 2 * np.pi * tau
+            q = fourier_basis(self.harmonics, self.constant, th) @ X
+            qd = omega * fourier_basis(self.harmonics, self.constant, th, derivative=True) @ X
+            return np.hstack([q, qd, np.zeros((len(tau), m.n_states - 2 * nd))])
+
+        tau = np.linspace(0.0, 1.0, 4 * max(self.harmonics) + 5)
+        return PeriodicOrbit(m, tau, state(tau), 2 * np.pi / omega, "hb", {"harmonics": list(self.harmonics)},
+                             interpolant=lambda t: state(t) if np.ndim(t) else state(t)[0])
+
+    def x_layout(self) -> str:
+        return (f"condensed HB joint coefficients ({self.n_coef} x {self.n_joints}, row-major: c0?, a_h, b_h per "
+                f"harmonic), omega, {self.param}")
+
+    def describe(self) -> dict:
+        return {"harmonics": list(self.harmonics), "constant": self.constant, "n_time": self.n_time,
+                "phase_dof": self.phase_dof, "phase": self.phase, "forces": "aft", "condense": True}
+
+    def branch_stability(self, branch, datas: list):
+        return self.method.branch_stability(self, branch, datas)
+
+
+def _dH_dp(dmats: dict, hw: float, n: int) -> sp.csc_matrix:
+    """dH_h/dp = dK/dp + dN/dp - (h omega)^2 dM/dp + i h omega (dD/dp + dG/dp)."""
+    out = sp.csc_matrix((n, n), dtype=complex)
+    for name, coef in (("K", 1.0), ("N", 1.0), ("M", -hw * hw), ("D", 1j * hw), ("G", 1j * hw)):
+        if name in dmats:
+            out = out + coef * dmats[name]
+    return sp.csc_matrix(out)
+
+
+def condense_above() -> int:
+    """The number of DOFs above which HarmonicBalance condenses a matrix model by default (see
+    benchmarks/bench_matrix_models.py)."""
+    return CONDENSE_ABOVE
+
+
+#: measured crossover (benchmarks/bench_matrix_models.py): the uncondensed HB's dense Jacobian of
+#: (n x coefficients)^2 entries costs more per point than the condensed route's LUs from here on
+CONDENSE_ABOVE = 20
