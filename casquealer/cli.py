@@ -249,6 +249,43 @@ def _write_run_report(studies, results, out, quick, wall, log, not_run):
     return write_report(done, results, out, quick, wall, not_run)
 
 
+def _overrides(settings: list[str] | None) -> dict[str, float]:
+    out = {}
+    for item in settings or []:
+        if "=" not in item:
+            raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
+        key, val = item.split("=", 1)
+        try:
+            out[key.strip()] = float(val)
+        except ValueError:
+            raise ParameterError(f"--set {key}: {val!r} is not a number") from None
+    return out
+
+
+def cmd_cea(args) -> int:
+    """Complex eigenvalue analysis of a matrix model given as files (a JSON manifest)."""
+    from casquealer.equilibria.complex_eigenvalues import cea_hopf_points, complex_eigenvalues
+    from casquealer.models.matrix_model import MatrixModel
+
+    model = MatrixModel.load(args.model).with_params(**_overrides(args.set))
+    band = None if args.band is None else tuple(args.band)
+    res = complex_eigenvalues(model, band, k=args.k, shifts=args.shifts)
+    print(f"{model.describe()}: {len(res.modes)} modes, {len(res.unstable)} unstable")
+    print(res.table())
+    if args.hopf:
+        param, lo, hi = args.hopf
+        try:
+            bounds = (float(lo), float(hi))
+        except ValueError:
+            raise ParameterError(f"--hopf expects PARAM LO HI, got {' '.join(args.hopf)}") from None
+        for hp in cea_hopf_points(model, param, bounds, band, n=args.points, k=args.k):
+            print(hp)
+    if args.out is not None:
+        out = check_output_folder(args.out)
+        print(f"wrote {res.to_csv(out / 'cea_modes.csv')}")
+    return 0
+
+
 def cmd_run(args) -> int:
     from casquealer.studies.study import load_study
 
@@ -311,6 +348,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kind", default="first", choices=("first", "peak"), help="amplitude measure plotted")
     p.add_argument("--name", default="branch", help="file name stem")
     p.set_defaults(func=cmd_branch)
+
+    p = sub.add_parser("cea", help="complex eigenvalue analysis of a matrix model given as files (JSON manifest)")
+    p.add_argument("model", help="JSON manifest naming the M, K, D, G, N files (.mtx or .npz) and the joints")
+    p.add_argument("--band", nargs=2, type=_finite_float, metavar=("LO", "HI"), default=None,
+                   help="angular-frequency band in rad/s (default: the modes nearest zero frequency)")
+    p.add_argument("--k", type=_positive_int, default=8, help="modes per shift (default 8)")
+    p.add_argument("--shifts", type=_positive_int, default=1, help="shifts across the band (default 1)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[], help="override a parameter")
+    p.add_argument("--hopf", nargs=3, metavar=("PARAM", "LO", "HI"), default=None,
+                   help="also the Hopf points of the band's modes in PARAM on [LO, HI]")
+    p.add_argument("--points", type=_positive_int, default=21, help="grid of the Hopf search (default 21)")
+    p.add_argument("--out", type=Path, default=None, help="write cea_modes.csv into this folder")
+    p.set_defaults(func=cmd_cea)
 
     p = sub.add_parser("run", help="run one study: a paper study by name (e.g. fig02_eigenvalues) or your own file")
     p.add_argument("problem", help="name of a paper study (casquealer/studies/paper) or path of a problem file")

@@ -23,7 +23,8 @@ import scipy.sparse as sp
 
 from casquealer.core.errors import CasquealerError, ParameterError
 
-__all__ = ["MATRIX_NAMES", "read_matrix", "read_vector", "as_sparse", "checked_matrices", "read_manifest"]
+__all__ = ["MATRIX_NAMES", "read_matrix", "read_vector", "as_sparse", "checked_matrices", "read_manifest",
+           "write_manifest"]
 
 #: the structural matrices of paper eq. (3): mass, damping, gyroscopic, stiffness, circulatory
 MATRIX_NAMES = ("M", "D", "G", "K", "N")
@@ -164,3 +165,39 @@ def read_manifest(path: str | Path) -> dict:
     return {"matrices": matrices, "joints": joints, "params": dict(spec.get("params") or {}),
             "derivatives": derivatives, "defaults": dict(spec.get("defaults") or {}), "f_ext": f_ext,
             "dof_names": spec.get("dof_names"), "source": str(path.resolve())}
+
+
+def write_manifest(folder: str | Path, matrices: Mapping[str, sp.spmatrix], joints: list[dict],
+                   params: Mapping[str, float], derivatives: Mapping[str, Mapping[str, sp.spmatrix]],
+                   defaults: Mapping[str, float], f_ext: np.ndarray | None = None,
+                   dof_names: list[str] | None = None) -> Path:
+    """Write the matrices (``.npz``), the joints' vectors and ``model.json`` (module docstring) into
+    ``folder``; joints are records ``{"law": ..., "vector": sparse n x 1}``. Returns the manifest's path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    spec: dict[str, Any] = {}
+    for name, X in matrices.items():
+        if X is not None and sp.csc_matrix(X).nnz:
+            sp.save_npz(folder / f"{name}.npz", sp.csc_matrix(X))
+            spec[name] = f"{name}.npz"
+    spec["joints"] = []
+    for i, j in enumerate(joints):
+        rec = {k: v for k, v in j.items() if k != "vector"}
+        sp.save_npz(folder / f"joint{i}.npz", sp.csc_matrix(j["vector"]))
+        spec["joints"].append(dict(rec, vector=f"joint{i}.npz"))
+    spec["params"] = {k: float(v) for k, v in params.items()}
+    spec["defaults"] = {k: float(v) for k, v in defaults.items()}
+    spec["derivatives"] = {}
+    for p, mats in derivatives.items():
+        spec["derivatives"][p] = {}
+        for name, X in mats.items():
+            sp.save_npz(folder / f"d{name}_d{p}.npz", sp.csc_matrix(X))
+            spec["derivatives"][p][name] = f"d{name}_d{p}.npz"
+    if f_ext is not None and np.any(f_ext):
+        sp.save_npz(folder / "f_ext.npz", sp.csc_matrix(np.asarray(f_ext, float)[:, None]))
+        spec["f_ext"] = "f_ext.npz"
+    if dof_names is not None:
+        spec["dof_names"] = list(dof_names)
+    path = folder / "model.json"
+    path.write_text(json.dumps(spec, indent=1))
+    return path

@@ -34,7 +34,7 @@ from casquealer.core.errors import CasquealerError, ParameterError
 from casquealer.core.system import ParamSymbols, shared_cached
 from casquealer.models.joints.base import Joint
 from casquealer.models.joints.laws import joint_from_record
-from casquealer.models.matrix_files import MATRIX_NAMES, as_sparse, checked_matrices, read_manifest
+from casquealer.models.matrix_files import MATRIX_NAMES, as_sparse, checked_matrices, read_manifest, write_manifest
 from casquealer.models.mechanical import JointAttachment, MechanicalModel
 
 __all__ = ["MatrixJoint", "MatrixModel", "SYMBOLIC_LIMIT", "sparse_to_dm"]
@@ -184,12 +184,21 @@ class MatrixModel(MechanicalModel):
                 raise CasquealerError(f"{manifest!r}: joint {i} needs dofs (one DOF or a pair) or vector")
             if isinstance(where, list):
                 where = tuple(where)
-            joints.append(MatrixJoint(joint_from_record({"law": law.pop("law", None), **law}), where,
-                                      law.pop("name", f"joint{i}") if len(spec["joints"]) > 1 else "joint"))
+            name = law.pop("name", f"joint{i}" if len(spec["joints"]) > 1 else "joint")
+            joints.append(MatrixJoint(joint_from_record({"law": law.pop("law", None), **law}), where, name))
         model = cls(**spec["matrices"], joints=joints, derivatives=spec["derivatives"], defaults=spec["defaults"],
                     f_ext=spec["f_ext"], dof_names=spec["dof_names"], **{**spec["params"], **overrides})
         model._source = spec["source"]
         return model
+
+    def save(self, folder) -> str:
+        """Write the model as files (``.npz`` matrices and a ``model.json`` manifest, which
+        :meth:`load` and ``casquealer cea`` read) with the current parameter values; returns the
+        manifest's path."""
+        joints = [dict(j.joint.record(), name=j.name, vector=a) for j, a in zip(self._matrix_joints, self._vectors)]
+        path = write_manifest(folder, self._mats, joints, self.params, self._derivs, self.base_params, self._f_ext,
+                              self.dof_names if self.n <= 1000 else None)
+        return str(path)
 
     def with_joints(self, replace) -> "MatrixModel":
         """The same model with every joint j replaced by ``replace(j)`` (see

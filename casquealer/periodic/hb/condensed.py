@@ -35,8 +35,14 @@ from casquealer.core.errors import CasquealerError, ConvergenceError, ParameterE
 from casquealer.core.linear_solve import append_row, solve_linear
 from casquealer.core.system import ParamSymbols
 from casquealer.periodic.discretisation import PeriodicEquations
-from casquealer.periodic.hb.equations import (coefficients_from_samples, default_n_time, derivative_matrix,
-                                              dft_matrices, fourier_basis, phase_normalised)
+from casquealer.periodic.hb.equations import (
+    coefficients_from_samples,
+    default_n_time,
+    derivative_matrix,
+    dft_matrices,
+    fourier_basis,
+    phase_normalised,
+)
 from casquealer.periodic.measures import N_MEASURE, signal_measures
 from casquealer.periodic.orbit import PeriodicOrbit
 
@@ -44,34 +50,96 @@ __all__ = ["CondensedHBEquations", "CondensedResidual", "DynamicStiffness"]
 
 
 class DynamicStiffness:
-    """The structure of a matrix model at given parameter values: K + N, D + G, M (CSC) and the
-    per-harmonic factorisations of H_h(omega) (module docstring)."""
+    """The structure of a matrix model at given parameter values: M, K + N, D + G and their
+    derivatives stored on one common sparsity pattern, so that H_h(omega) is assembled by vector
+    operations, and the last factorisations of H_h(omega) (module docstring)."""
 
     def __init__(self, model, values: dict):
-        S = model.sparse_matrices(**values)
-        self.M, self.Kc, self.Cc = S["M"], sp.csc_matrix(S["K"] + S["N"]), sp.csc_matrix(S["D"] + S["G"])
-        self.A = model.connections
+        base = _aligned_structure(model)
+        self.pattern, self.A, self.n = base["pattern"], model.connections, model.n
         self.Ad = np.asarray(self.A.toarray(), complex)
-        self.n = self.M.shape[0]
+        k, c, m = base["K"].copy(), base["C"].copy(), base["M"].copy()
+        for p, v in values.items():
+            step = float(v) - model.base_params[p]
+            if step:
+                k += step * base["d"][p]["K"]
+                c += step * base["d"][p]["C"]
+                m += step * base["d"][p]["M"]
+        self.k, self.c, self.m = k, c, m
+        self.derivatives = base["d"]
+        self.M, self.Kc, self.Cc = self.matrix(m), self.matrix(k), self.matrix(c)
+        self._lus: dict = {}
+
+    def matrix(self, data: np.ndarray) -> sp.csc_matrix:
+        P = self.pattern
+        return sp.csc_matrix((data, P.indices, P.indptr), shape=P.shape)
 
     def H(self, h: int, omega: float) -> sp.csc_matrix:
         hw = h * omega
-        if h == 0:
-            return sp.csc_matrix(self.Kc, dtype=complex)
-        return sp.csc_matrix(self.Kc - hw * hw * self.M + 1j * hw * self.Cc, dtype=complex)
+        return self.matrix((self.k - hw * hw * self.m) + 1j * hw * self.c)
+
+    def dH_dp(self, param: str, h: int, omega: float) -> sp.csc_matrix:
+        """dH_h/dp = dK/dp + dN/dp - (h omega)^2 dM/dp + i h omega (dD/dp + dG/dp)."""
+        d = self.derivatives[param]
+        hw = h * omega
+        return self.matrix((d["K"] - hw * hw * d["M"]) + 1j * hw * d["C"])
 
     def factor(self, h: int, omega: float):
-        try:
-            return spla.splu(self.H(h, omega))
-        except RuntimeError as exc:
-            raise ConvergenceError(f"condensed HB: the dynamic stiffness H_{h} is singular at omega = {omega:g} "
-                                   f"({exc}): the linear structure without its joints resonates there") from None
+        """The LU of H_h(omega); the last few are kept (a point's measures and stability reuse its own)."""
+        key = (int(h), float(omega))
+        if key not in self._lus:
+            try:
+                lu = spla.splu(self.H(h, omega))
+            except RuntimeError as exc:
+                raise ConvergenceError(f"condensed HB: the dynamic stiffness H_{h} is singular at omega = {omega:g} "
+                                       f"({exc}): the linear structure without its joints resonates there") from None
+            if len(self._lus) >= 8:
+                self._lus.pop(next(iter(self._lus)))
+            self._lus[key] = lu
+        return self._lus[key]
+
+    def solve(self, h: int, omega: float, B: np.ndarray, trans: str = "N") -> np.ndarray:
+        """H_h(omega)^{-1} B (``trans="T"``: H_h^{-T} B). Its accuracy is that of the structure: a chain
+        of very stiff springs and small masses (the embedded brake at n = 100 000) gives residuals
+        accurate to about 1e-9 only (an iterative refinement step does not improve it: the rounding
+        is in H itself), so such models need a corrector tolerance above that (newton_tol=1e-8)."""
+        return self.factor(h, omega).solve(B, trans=trans)
 
     def dH_domega(self, h: int, omega: float, Z: np.ndarray) -> np.ndarray:
         """(dH_h/domega) Z."""
         if h == 0:
             return np.zeros_like(Z)
         return -2.0 * h * h * omega * (self.M @ Z) + 1j * h * (self.Cc @ Z)
+
+
+def _aligned_structure(model) -> dict:
+    """M, K + N, D + G and their derivatives as data arrays on one union sparsity pattern (built once
+    per model structure)."""
+    cache = model.structure_cache
+    if "condensed_structure" not in cache:
+        S = model.sparse_matrices(**{p: model.base_params[p] for p in model.structural_params})
+        mats = {"M": S["M"], "K": S["K"] + S["N"], "C": S["D"] + S["G"]}
+        derivs = {}
+        for p in model.structural_params:
+            d = model.derivative_matrices(p)
+            z = sp.csc_matrix(S["M"].shape)
+            derivs[p] = {"M": d.get("M", z), "K": d.get("K", z) + d.get("N", z), "C": d.get("D", z) + d.get("G", z)}
+        union = sum(abs(X) for X in [*mats.values(), *(X for d in derivs.values() for X in d.values())])
+        P = sp.csc_matrix(union)
+        P.sort_indices()
+        n = P.shape[0]
+        cols = np.repeat(np.arange(n), np.diff(P.indptr))
+        lin = cols.astype(np.int64) * n + P.indices
+
+        def aligned(X):
+            C = sp.coo_matrix(X)
+            out = np.zeros(P.nnz)
+            np.add.at(out, np.searchsorted(lin, C.col.astype(np.int64) * n + C.row), C.data)
+            return out
+
+        cache["condensed_structure"] = {"pattern": P, **{k: aligned(X) for k, X in mats.items()},
+                                        "d": {p: {k: aligned(X) for k, X in d.items()} for p, d in derivs.items()}}
+    return cache["condensed_structure"]
 
 
 class CondensedResidual:
@@ -244,16 +312,15 @@ class CondensedHBEquations(PeriodicEquations):
                 f = F[ia] - 1j * F[ib]
                 df_c, df_w, df_p = dFc[ia] - 1j * dFc[ib], dFw[ia] - 1j * dFw[ib], dFp[ia] - 1j * dFp[ib]
                 u = U[ia] - 1j * U[ib]
-            lu = S.factor(h, omega)
-            Z = lu.solve(S.Ad)
+            Z = S.solve(h, omega, S.Ad)
             R = S.A.T @ Z
             res = u + R @ f
             fext = self.model.static_load if h == 0 else None
             if fext is not None and np.any(fext):
-                z0 = lu.solve(fext.astype(complex))
+                z0 = S.solve(h, omega, fext.astype(complex))
                 res = res - S.A.T @ z0
             if jacobian:
-                Y = lu.solve(S.Ad, trans="T")
+                Y = S.factor(h, omega).solve(S.Ad, trans="T")
                 du = np.zeros((nj, nx), complex)
                 if h == 0:
                     du[np.arange(nj), ia] = 1.0
@@ -264,7 +331,7 @@ class CondensedHBEquations(PeriodicEquations):
                 Jw = R @ df_w + (-(Y.T @ S.dH_domega(h, omega, Z))) @ f
                 Jp = R @ df_p[:, ip] if ip is not None else np.zeros(nj, complex)
                 if dmats:
-                    dH = _dH_dp(dmats, h * omega, S.n)
+                    dH = S.dH_dp(self.param, h, omega)
                     dHZ = dH @ Z
                     Jp = Jp - (Y.T @ dHZ) @ f
                     if fext is not None and np.any(fext):
@@ -305,11 +372,11 @@ class CondensedHBEquations(PeriodicEquations):
         F = np.asarray(self._force_function()(x[:nx], omega, pv)[0], float).ravel()
         rows = []
         if self.constant:
-            rows.append(S.factor(0, omega).solve((self.model.static_load - S.A @ F[:nj]).astype(complex)))
+            rows.append(S.solve(0, omega, (self.model.static_load - S.A @ F[:nj]).astype(complex)))
         for h in self.harmonics:
             ja = self._rows(h)[0]
             f = F[ja * nj:(ja + 1) * nj] - 1j * F[(ja + 1) * nj:(ja + 2) * nj]
-            rows.append(S.factor(h, omega).solve(-(S.Ad @ f)))
+            rows.append(S.solve(h, omega, -(S.Ad @ f)))
         Q = np.array(rows)
         return Q if dofs is None else Q[:, dofs]
 
@@ -475,21 +542,13 @@ class CondensedHBEquations(PeriodicEquations):
         return self.method.branch_stability(self, branch, datas)
 
 
-def _dH_dp(dmats: dict, hw: float, n: int) -> sp.csc_matrix:
-    """dH_h/dp = dK/dp + dN/dp - (h omega)^2 dM/dp + i h omega (dD/dp + dG/dp)."""
-    out = sp.csc_matrix((n, n), dtype=complex)
-    for name, coef in (("K", 1.0), ("N", 1.0), ("M", -hw * hw), ("D", 1j * hw), ("G", 1j * hw)):
-        if name in dmats:
-            out = out + coef * dmats[name]
-    return sp.csc_matrix(out)
-
-
 def condense_above() -> int:
     """The number of DOFs above which HarmonicBalance condenses a matrix model by default (see
     benchmarks/bench_matrix_models.py)."""
     return CONDENSE_ABOVE
 
 
-#: measured crossover (benchmarks/bench_matrix_models.py): the uncondensed HB's dense Jacobian of
-#: (n x coefficients)^2 entries costs more per point than the condensed route's LUs from here on
-CONDENSE_ABOVE = 20
+#: measured crossover (benchmarks/bench_matrix_models.py; ms per point of 40-step branches of the embedded
+#: brake, uncondensed vs condensed: n = 32: HB {1} 1.0 vs 4.5, {1,3,5} 6.9 vs 8.4; n = 64: 6.8 vs 6.6, 55.8 vs 13.8):
+#: above it the uncondensed dense Jacobian of (n x coefficients)^2 entries costs more than the condensed LUs
+CONDENSE_ABOVE = 50

@@ -42,7 +42,7 @@ from casquealer.periodic.floquet import FloquetResult
 __all__ = ["condensed_hill_exponents", "condensed_point_floquet", "condensed_stability_meta", "N_EXPONENTS"]
 
 #: exponents computed per point (nearest zero)
-N_EXPONENTS = 6
+N_EXPONENTS = 4
 
 
 def _joint_derivatives(E, x: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -143,7 +143,7 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
     L = spla.LinearOperator((2 * m, 2 * m), matvec=op, dtype=complex)
     v0 = np.random.default_rng(2024).standard_normal(2 * m).astype(complex)
     kk_ = int(min(k, 2 * m - 2))
-    nu = spla.eigs(L, k=kk_, which="LM", tol=1e-10, v0=v0, ncv=min(2 * m, max(2 * kk_ + 1, 16)),
+    nu = spla.eigs(L, k=kk_, which="LM", tol=1e-9, v0=v0, ncv=min(2 * m, max(2 * kk_ + 1, 12)),
                    return_eigenvectors=False)
     lam = 1.0 / nu
     lam = lam[np.abs(lam.imag) <= 0.5 * omega * (1 + 1e-9)]
