@@ -162,3 +162,52 @@ def test_condensed_and_uncondensed_hb_give_the_same_branch():
         c, om, _ = cq.HarmonicBalance([1, 3], condense=False).bind(m, "kx").solve(coef.ravel(), float(x[-2]))
         np.testing.assert_allclose(c, coef.ravel(), rtol=0, atol=1e-8 * np.max(np.abs(coef)))
         assert abs(om - x[-2]) < 1e-8 * x[-2]
+
+
+def test_condensed_hill_exponents_match_the_monodromy_of_the_full_model():
+    # a point of the subcritical branch (unstable: one real multiplier > 1) and one past the fold
+    model = cq.BrakeModel.embedded(n=6, coupling=1e4)
+    hp = cq.hopf_points(model, "kx", (3, 40))[0]
+    opts = cq.ContinuationOptions(max_steps=25, progress=False, stability=False)
+    cond = cq.continuation(model, "kx", start=hp, method=cq.HarmonicBalance([1, 3, 5], condense=True),
+                           bounds=(3, 40), options=opts)
+    E = cond.discretisation.bind(model, "kx")
+    from casquealer.periodic.hb.condensed_hill import condensed_hill_exponents
+    from casquealer.periodic.monodromy import floquet_multipliers
+
+    from casquealer.periodic.hb.hill import hill_exponents
+
+    for i in (5, len(cond.x) - 1):
+        x = cond.x[i]
+        m = model.with_params(kx=float(x[-1]))
+        lam = condensed_hill_exponents(E, x, n_harmonics=7, k=6)
+        # the dense Hill method of the full model (periodic/hb/hill.py) on the same orbit and the same
+        # harmonics 0..7: the same truncated problem, so the same exponents to round-off
+        Q = E.structure_coefficients(x)
+        coef = np.vstack([np.vstack([z.real, -z.imag]) for z in Q]).ravel()
+        full = hill_exponents(cq.HarmonicBalance([1, 3, 5], condense=False).bind(m, "kx"), coef, x[-2], m,
+                              n_harmonics=7)
+        for z in lam:
+            assert np.min(np.abs(full - z)) < 1e-7 * max(1.0, abs(z))
+    # near the Hopf point (small orbit, HB {1,3,5} exact to ~1e-9) they are the monodromy's exponents
+    x = cond.x[5]
+    T = 2 * np.pi / x[-2]
+    ref = floquet_multipliers(E.orbit(x))  # the monodromy of the orbit, integrated (CVODES)
+    mu_hill = np.exp(condensed_hill_exponents(E, x) * T)
+    for mu in mu_hill:
+        assert np.min(np.abs(ref.multipliers - mu)) < 1e-6
+    dominant = ref.nontrivial[0]  # unstable: the subcritical branch before its fold
+    assert abs(dominant) > 1 and np.min(np.abs(mu_hill[1:] - dominant)) < 1e-6
+
+
+def test_cea_command_line(tmp_path, capsys):
+    from casquealer.cli import main
+
+    path = cq.BrakeModel.embedded(n=300, coupling=1e4).save(tmp_path / "m")
+    assert main(["cea", path, "--band", "3", "7", "--set", "kx=20", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "2 modes, 1 unstable" in out and (tmp_path / "o" / "cea_modes.csv").is_file()
+    assert main(["cea", str(tmp_path / "none.json")]) == 2
+    assert main(["cea", path, "--set", "nope=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("casquealer: error:") for e in err)
