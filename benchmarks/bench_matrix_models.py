@@ -84,7 +84,7 @@ def main():
     for n in ns:
         tol = 1e-8 if n >= 100000 else 1e-10
         routes = [(H, True) for H in ([1], [1, 3, 5])] + ([(H, False) for H in ([1], [1, 3, 5])] if n <= 100 else [])
-        for rep in range(2):  # interleaved: every route once, then again
+        for _rep in range(2):  # interleaved: every route once, then again
             for H, cond in routes:
                 r = child(n, H, cond, tol=tol)
                 cells.setdefault((n, str(H), cond), []).append(r)

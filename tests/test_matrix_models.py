@@ -173,9 +173,8 @@ def test_condensed_hill_exponents_match_the_monodromy_of_the_full_model():
                            bounds=(3, 40), options=opts)
     E = cond.discretisation.bind(model, "kx")
     from casquealer.periodic.hb.condensed_hill import condensed_hill_exponents
-    from casquealer.periodic.monodromy import floquet_multipliers
-
     from casquealer.periodic.hb.hill import hill_exponents
+    from casquealer.periodic.monodromy import floquet_multipliers
 
     for i in (5, len(cond.x) - 1):
         x = cond.x[i]
