@@ -267,7 +267,8 @@ class CondensedHBEquations(PeriodicEquations):
             cache[key] = ca.Function("aft", [c, w, p], [F, ca.jacobian(F, c), ca.jacobian(F, w), ca.jacobian(F, p)])
         return cache[key]
 
-    def _structure_at(self, pv: np.ndarray) -> DynamicStiffness:
+    def structure_at(self, pv: np.ndarray) -> DynamicStiffness:
+        """The :class:`DynamicStiffness` at the parameter vector pv (kept while its structural values stay)."""
         names = self.model.param_names
         sv = tuple(float(pv[names.index(k)]) for k in self.model.structural_params)
         if self._structure is None or self._structure[0] != sv:
@@ -288,7 +289,7 @@ class CondensedHBEquations(PeriodicEquations):
         nj, nx = self.n_joints, self.n_x
         omega = float(x[nx])
         pv = self._params(x, data)
-        S = self._structure_at(pv)
+        S = self.structure_at(pv)
         F, dFc, dFw, dFp = (np.asarray(v, float) for v in self._force_function()(x[:nx], omega, pv))
         F, dFw = F.ravel(), dFw.ravel()
         U = x[:nx]
@@ -368,7 +369,7 @@ class CondensedHBEquations(PeriodicEquations):
         nj, nx = self.n_joints, self.n_x
         omega = float(x[nx])
         pv = self._params(x, None)
-        S = self._structure_at(pv)
+        S = self.structure_at(pv)
         F = np.asarray(self._force_function()(x[:nx], omega, pv)[0], float).ravel()
         rows = []
         if self.constant:
