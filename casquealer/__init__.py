@@ -35,7 +35,7 @@ _PUBLIC = {
     "JointAttachment": "casquealer.models.mechanical",
     "MechanicalModel": "casquealer.models.mechanical",
     "BrakeModel": "casquealer.models.brake",
-    "EmbeddedBrakeModel": "casquealer.models.embedded_brake",
+    "EmbeddedBrakeModel": "casquealer.models.brake",
     "MatrixModel": "casquealer.models.matrix_model",
     "MatrixJoint": "casquealer.models.matrix_model",
     "BautinOscillator": "casquealer.models.oscillators",

@@ -8,8 +8,9 @@ from typing import Callable
 
 from casquealer.core.errors import CasquealerError, ParameterError
 from casquealer.core.system import System
-from casquealer.models.brake import BrakeModel
+from casquealer.models.brake import BrakeModel, EmbeddedBrakeModel
 from casquealer.models.joints.laws import PAPER_JOINTS
+from casquealer.models.matrix_model import MatrixModel
 from casquealer.models.oscillators import BautinOscillator, VanDerPol
 
 __all__ = ["MODELS", "model_names", "named_model", "register_model_class", "model_from_record"]
@@ -21,9 +22,8 @@ MODELS: dict[str, Callable[..., System]] = {
     "bautin": lambda **p: BautinOscillator(**p),
 }
 
-_CLASSES: dict[str, type[System]] = {cls.__name__: cls for cls in (BrakeModel, VanDerPol, BautinOscillator)}
-#: classes imported on first use (their modules import scipy.sparse)
-_LAZY_CLASSES = {"EmbeddedBrakeModel": "casquealer.models.embedded_brake", "MatrixModel": "casquealer.models.matrix_model"}
+_CLASSES: dict[str, type[System]] = {cls.__name__: cls for cls in (BrakeModel, EmbeddedBrakeModel, MatrixModel,
+                                                                   VanDerPol, BautinOscillator)}
 
 
 def model_names() -> list[str]:
@@ -50,11 +50,6 @@ def register_model_class(cls: type) -> type:
 def model_from_record(record: dict | None) -> System:
     """The model a :meth:`System.record` describes; CasquealerError when its class is not known
     here (register it with :func:`register_model_class`, or give the model)."""
-    name = (record or {}).get("class")
-    if name in _LAZY_CLASSES and name not in _CLASSES:
-        import importlib
-
-        _CLASSES[name] = getattr(importlib.import_module(_LAZY_CLASSES[name]), name)
     if not record or record.get("class") not in _CLASSES:
         name = (record or {}).get("class")
         raise CasquealerError(f"cannot rebuild a model of class {name!r} from its record (known: "
