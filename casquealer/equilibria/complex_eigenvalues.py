@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,9 +52,10 @@ def linear_structure(model: System, **overrides: float) -> tuple[sp.csc_matrix, 
     """(M, C_lin, K_lin, A) of a mechanical model linearised about q = 0 (A: the joints' connection
     vectors as columns): sparse from a matrix model's own pieces, or from any MechanicalModel's
     linearised matrices."""
-    if hasattr(model, "linear_pieces"):
-        L = model.linear_pieces(**overrides)
-        return L["M"], L["C"], L["K"], model.connections
+    m: Any = model
+    if hasattr(m, "linear_pieces"):
+        L = m.linear_pieces(**overrides)
+        return L["M"], L["C"], L["K"], m.connections
     if not hasattr(model, "linear_matrices_expr"):
         raise CasquealerError(f"complex eigenvalue analysis needs a mechanical model (M, C, K); {model.describe()} "
                               f"is a first-order system: use cq.eigenvalues")
@@ -66,7 +67,7 @@ def linear_structure(model: System, **overrides: float) -> tuple[sp.csc_matrix, 
         M, C, K = model.linear_matrices_expr(model.psym)
         cache[key] = ca.Function("lin", [model.p], [ca.densify(M), ca.densify(C), ca.densify(K)])
     M, C, K = (sp.csc_matrix(np.asarray(v)) for v in cache[key](model.param_vector(**overrides)))
-    a = model.numeric_matrices(**overrides)["a"]
+    a = m.numeric_matrices(**overrides)["a"]
     return M, C, K, sp.csc_matrix(a)
 
 

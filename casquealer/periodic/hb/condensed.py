@@ -24,7 +24,7 @@ condition and closures as the full HB. Stability: :mod:`casquealer.periodic.hb.c
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
@@ -189,6 +189,8 @@ class CondensedHBEquations(PeriodicEquations):
 
     smooth_residual = True
     relative_tolerance = True
+    model: Any  # a MatrixModel (not imported here: the models layer's class is duck-typed)
+    method: Any
 
     def __init__(self, model, harmonics: Sequence[int] = (1,), constant: bool | None = None,
                  n_time: int | None = None, phase_joint: int = 0, phase: str = "integral",
@@ -294,7 +296,7 @@ class CondensedHBEquations(PeriodicEquations):
         F, dFw = F.ravel(), dFw.ravel()
         U = x[:nx]
         r = np.empty(nx + 1)
-        J = np.zeros((nx + 1, nx + 2)) if jacobian else None
+        J: Any = np.zeros((nx + 1, nx + 2)) if jacobian else None
         structural = self.param is not None and self.param in self.model.structural_params
         dmats = self.model.derivative_matrices(self.param) if structural else {}
         ip = self.model.param_index(self.param) if self.param is not None else None
@@ -332,7 +334,7 @@ class CondensedHBEquations(PeriodicEquations):
                 Jw = R @ df_w + (-(Y.T @ S.dH_domega(h, omega, Z))) @ f
                 Jp = R @ df_p[:, ip] if ip is not None else np.zeros(nj, complex)
                 if dmats:
-                    dH = S.dH_dp(self.param, h, omega)
+                    dH = S.dH_dp(str(self.param), h, omega)
                     dHZ = dH @ Z
                     Jp = Jp - (Y.T @ dHZ) @ f
                     if fext is not None and np.any(fext):
@@ -438,7 +440,7 @@ class CondensedHBEquations(PeriodicEquations):
         return np.array(rows)
 
     # -- the discretisation interface --------------------------------------------------------------------------
-    def problem(self) -> CondensedResidual:
+    def problem(self) -> CondensedResidual:  # type: ignore[override]
         return CondensedResidual(self)
 
     def symbolic(self):
@@ -509,7 +511,7 @@ class CondensedHBEquations(PeriodicEquations):
         _, Y = orbit.sample(max(256, 4 * self.n_time))
         u = Y[:, :self.model.n] @ self.model.connections
         c = self.from_samples(np.asarray(u))
-        value = orbit.system.param(self.param) if orbit.system is not None else self.model.param(self.param)
+        value = orbit.system.param(str(self.param)) if orbit.system is not None else self.model.param(self.param)
         return np.concatenate([c, [2 * np.pi / orbit.period, value]])
 
     def orbit(self, x: np.ndarray) -> PeriodicOrbit:

@@ -164,7 +164,7 @@ def condensed_point_floquet(E, x: np.ndarray) -> FloquetResult:
     lam = condensed_hill_exponents(E, x)
     T = 2 * np.pi / float(x[E.n_x])
     mu = np.exp(lam * T)
-    res = FloquetResult.from_multipliers(mu, "condensed Hill (shift-invert, exponents nearest 0)",
+    res = FloquetResult.from_multipliers(list(mu), "condensed Hill (shift-invert, exponents nearest 0)",
                                          time.perf_counter() - t0, trivial_index=0 if len(mu) else None,
                                          note=f"partial spectrum: the {len(mu)} exponents nearest zero in the "
                                               f"central strip")
