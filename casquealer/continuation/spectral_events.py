@@ -438,8 +438,8 @@ def _locate(seg, s_a, s_b, pa, pb, kind, tests, between, s_tol, max_evals) -> Cr
     k = tests.kinds.index(kind)
     ca, cb = pa.spectrum.counts[k], pb.spectrum.counts[k]
     direction = int(np.sign(cb - ca))
-    lo = [s_a, pa.spectrum.tests.get(kind, np.nan), pa.x, pa.spectrum, float("nan")]
-    hi = [s_b, pb.spectrum.tests.get(kind, np.nan), pb.x, pb.spectrum, float("nan")]
+    lo: list[Any] = [s_a, pa.spectrum.tests.get(kind, np.nan), pa.x, pa.spectrum, float("nan")]
+    hi: list[Any] = [s_b, pb.spectrum.tests.get(kind, np.nan), pb.x, pb.spectrum, float("nan")]
     g_lo, g_hi = lo[1], hi[1]  # the values the secant uses (Illinois-scaled)
     side, evals = 0, 0
     tol = s_tol * max(1.0, s_b - s_a)
@@ -463,7 +463,7 @@ def _locate(seg, s_a, s_b, pa, pb, kind, tests, between, s_tol, max_evals) -> Cr
             on_lo = False
         else:  # another count: decide by the test function's sign
             on_lo = bool(np.isfinite(g) and np.isfinite(lo[1]) and g * lo[1] > 0)
-        new = [s, g, x, sp, float(st["residual"])]
+        new: list[Any] = [s, g, x, sp, float(st["residual"])]
         if on_lo:
             lo, g_lo = new, g
             if side == -1:

@@ -8,8 +8,9 @@ from typing import Callable
 
 from casquealer.core.errors import CasquealerError, ParameterError
 from casquealer.core.system import System
-from casquealer.models.brake import BrakeModel
+from casquealer.models.brake import BrakeModel, EmbeddedBrakeModel
 from casquealer.models.joints.laws import PAPER_JOINTS
+from casquealer.models.matrix_model import MatrixModel
 from casquealer.models.oscillators import BautinOscillator, VanDerPol
 
 __all__ = ["MODELS", "model_names", "named_model", "register_model_class", "model_from_record"]
@@ -21,7 +22,8 @@ MODELS: dict[str, Callable[..., System]] = {
     "bautin": lambda **p: BautinOscillator(**p),
 }
 
-_CLASSES: dict[str, type[System]] = {cls.__name__: cls for cls in (BrakeModel, VanDerPol, BautinOscillator)}
+_CLASSES: dict[str, type[System]] = {cls.__name__: cls for cls in (BrakeModel, EmbeddedBrakeModel, MatrixModel,
+                                                                   VanDerPol, BautinOscillator)}
 
 
 def model_names() -> list[str]:
