@@ -173,21 +173,27 @@ def test_condensed_hill_exponents_match_the_monodromy_of_the_full_model():
                            bounds=(3, 40), options=opts)
     E = cond.discretisation.bind(model, "kx")
     from casquealer.periodic.hb.condensed_hill import condensed_hill_exponents
-    from casquealer.periodic.hb.hill import hill_exponents
+    from casquealer.periodic.hb.hill import hill_exponents_from_samples, hill_sample_count
+    from casquealer.periodic.hb.monodromy import orbit_jacobians
     from casquealer.periodic.monodromy import floquet_multipliers
 
     for i in (5, len(cond.x) - 1):
         x = cond.x[i]
         m = model.with_params(kx=float(x[-1]))
-        lam = condensed_hill_exponents(E, x, n_harmonics=7, k=6)
+        lam = condensed_hill_exponents(E, x, n_harmonics=11, k=6)
         # the dense Hill method of the full model (periodic/hb/hill.py) on the same orbit and the same
-        # harmonics 0..7: the same truncated problem, so the same exponents to round-off
+        # harmonics 0..11: the same truncated problem. Its physical exponents are chosen by the
+        # eigenvector criterion, the condensed ones in the central strip; they may be different copies
+        # (lambda + i k omega) of an exponent, which in a truncated problem agree to its truncation error
+        # only (on the last point 7.6e-4 at H = 7, 2.7e-5 at H = 9, 6e-7 at H = 11): compare multipliers
         Q = E.structure_coefficients(x)
         coef = np.vstack([np.vstack([z.real, -z.imag]) for z in Q]).ravel()
-        full = hill_exponents(cq.HarmonicBalance([1, 3, 5], condense=False).bind(m, "kx"), coef, x[-2], m,
-                              n_harmonics=7)
-        for z in lam:
-            assert np.min(np.abs(full - z)) < 1e-7 * max(1.0, abs(z))
+        hb = cq.HarmonicBalance([1, 3, 5], condense=False).bind(m, "kx")
+        n_hill = hill_sample_count(hb.n_time, 11)
+        J = orbit_jacobians(hb, m, coef, float(x[-2]), m.param_vector(), np.arange(n_hill) / n_hill)
+        mu_full = np.exp(hill_exponents_from_samples(J, float(x[-2]), 11) * 2 * np.pi / x[-2])
+        for mu in np.exp(lam * 2 * np.pi / x[-2]):
+            assert np.min(np.abs(mu_full - mu)) < 2e-6
     # near the Hopf point (small orbit, HB {1,3,5} exact to ~1e-9) they are the monodromy's exponents
     x = cond.x[5]
     T = 2 * np.pi / x[-2]
