@@ -13,7 +13,8 @@ the joint deflections u = A^T q as the unknowns, q_h = H_h^{-1} (f_ext,h - A f_h
 a system of size (joints x coefficients) whatever n. The joint forces' coefficients f_h(u) come
 from the AFT of the joint laws as in :mod:`casquealer.periodic.hb.equations` (CasADi, exact
 derivatives in u, omega and the joint parameters); the receptances R_h from one sparse complex LU
-of H_h per harmonic and evaluation (:func:`scipy.sparse.linalg.splu`), with the exact derivatives
+of H_h per harmonic and evaluation (:class:`~casquealer.core.sparse_lu.SparseFactoriser`: banded
+LAPACK for chain-like structures, SuperLU otherwise), with the exact derivatives
 
     dR_h/domega = -Y_h^T (dH_h/domega) Z_h,   dH_h/domega = -2 h^2 omega M + i h (D + G),
     dR_h/dp = -Y_h^T (dH_h/dp) Z_h   (a structural parameter, affine in the matrices),
@@ -29,10 +30,10 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from casquealer.core.errors import CasquealerError, ConvergenceError, ParameterError
 from casquealer.core.linear_solve import append_row, solve_linear
+from casquealer.core.sparse_lu import SparseFactoriser
 from casquealer.core.system import ParamSymbols
 from casquealer.periodic.discretisation import PeriodicEquations
 from casquealer.periodic.hb.equations import (
@@ -57,6 +58,7 @@ class DynamicStiffness:
     def __init__(self, model, values: dict):
         base = _aligned_structure(model)
         self.pattern, self.A, self.n = base["pattern"], model.connections, model.n
+        self.factoriser = base["factoriser"]
         self.Ad = np.asarray(self.A.toarray(), complex)
         k, c, m = base["K"].copy(), base["C"].copy(), base["M"].copy()
         for p, v in values.items():
@@ -89,7 +91,8 @@ class DynamicStiffness:
         key = (int(h), float(omega))
         if key not in self._lus:
             try:
-                lu = spla.splu(self.H(h, omega))
+                hw = h * omega
+                lu = self.factoriser.factor((self.k - hw * hw * self.m) + 1j * hw * self.c)
             except RuntimeError as exc:
                 raise ConvergenceError(f"condensed HB: the dynamic stiffness H_{h} is singular at omega = {omega:g} "
                                        f"({exc}): the linear structure without its joints resonates there") from None
@@ -137,7 +140,8 @@ def _aligned_structure(model) -> dict:
             np.add.at(out, np.searchsorted(lin, C.col.astype(np.int64) * n + C.row), C.data)
             return out
 
-        cache["condensed_structure"] = {"pattern": P, **{k: aligned(X) for k, X in mats.items()},
+        cache["condensed_structure"] = {"pattern": P, "factoriser": SparseFactoriser(P),
+                                        **{k: aligned(X) for k, X in mats.items()},
                                         "d": {p: {k: aligned(X) for k, X in d.items()} for p, d in derivs.items()}}
     return cache["condensed_structure"]
 

@@ -16,9 +16,12 @@ which needs solves with Kh only: Kh is block diagonal plus a low-rank joint coup
     Kh^{-1} r = y - Zh (I + S Wh)^{-1} S Ah^T y,   y = blockdiag(H_k^{-1}) r,  Wh = blockdiag(R_k),
 
 with one LU per harmonic 0..H (H_{-k} = conj(H_k)) -- the factorisations of the condensed HB --
-and the joint receptances R_k. Arnoldi (:func:`scipy.sparse.linalg.eigs`) returns the ``k``
-exponents nearest zero; those in the central strip |Im lambda| <= omega / 2 are kept, the one
-nearest zero is the trivial exponent, multipliers exp(lambda T).
+and the joint receptances R_k. The operators commute with the conjugate symmetry p_{-k} = conj(p_k)
+of real perturbations, so the eigenproblem is posed on the real coordinates (p_0, Re p_k, Im p_k,
+k = 1..H: the same spectrum, H + 1 solves per product instead of 2 H + 1, real Arnoldi), and Arnoldi
+(:func:`scipy.sparse.linalg.eigs`, 2 k + 1 Arnoldi vectors) returns the ``k`` exponents nearest
+zero; those in the central strip |Im lambda| <= omega / 2 are kept, the one nearest zero is the
+trivial exponent, multipliers exp(lambda T).
 
 Stated limitation: this is a partial spectrum (the exponents nearest zero, where folds, the
 branch's own amplitude mode and slow modulations cross), not all 2n; a mode crossing far from
@@ -111,39 +114,51 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
         W[a * nj:(a + 1) * nj, a * nj:(a + 1) * nj] = S0.A.T @ Zb[a]
     T = np.linalg.solve(np.eye(nb * nj) + Sm @ W, Sm)
     M, C, A = S0.M, S0.Cc, S0.A
+    # real coordinates of the conjugate-symmetric vectors (p_{-k} = conj(p_k)): p_0 real, Re and Im of
+    # p_1..p_H; the Hill operators commute with that symmetry, so Arnoldi runs on the real operator
+    # (the same eigenvalues) with H + 1 harmonic blocks instead of 2 H + 1
+    Mc, Cc = M.astype(complex), C.astype(complex)
+    hs = np.arange(H + 1)                                   # the blocks kept: k = 0..H (index H + k in ks)
+    shift = 2j * omega * hs[:, None]
 
-    def Kh_inv(r: np.ndarray) -> np.ndarray:
-        R = r.reshape(nb, n)
-        y = np.array([block_solve(int(kk), R[a]) for a, kk in enumerate(ks)])
-        g = np.concatenate([A.T @ y[a] for a in range(nb)])
-        corr = T @ g
-        for a in range(nb):
-            y[a] -= Zb[a] @ corr[a * nj:(a + 1) * nj]
-        return y.ravel()
+    def to_blocks(v: np.ndarray) -> np.ndarray:
+        """(2H+1) n real coordinates -> the blocks p_0..p_H, (H+1, n)."""
+        P = np.empty((H + 1, n), complex)
+        P[0] = v[:n]
+        half = v[n:].reshape(H, 2, n)
+        P[1:] = half[:, 0] + 1j * half[:, 1]
+        return P
 
-    def Ch(v: np.ndarray) -> np.ndarray:
-        V = v.reshape(nb, n)
-        out = np.array([C @ V[a] + 2j * kk * omega * (M @ V[a]) for a, kk in enumerate(ks)])
-        g = Gm @ np.concatenate([A.T @ V[a] for a in range(nb)])
-        for a in range(nb):
-            out[a] += A @ g[a * nj:(a + 1) * nj]
-        return out.ravel()
+    def to_real(P: np.ndarray) -> np.ndarray:
+        return np.concatenate([P[0].real, np.stack([P[1:].real, P[1:].imag], axis=1).ravel()])
 
-    def Mh(v: np.ndarray) -> np.ndarray:
-        V = v.reshape(nb, n)
-        return np.array([M @ V[a] for a in range(nb)]).ravel()
+    def joint_values(P: np.ndarray) -> np.ndarray:
+        """(A^T p_k)_k for k = -H..H stacked (p_{-k} = conj(p_k)), from the blocks 0..H."""
+        g = P @ S0.Ad
+        return np.concatenate([np.conj(g[:0:-1]), g]).ravel()
 
+    def Kh_inv(R: np.ndarray) -> np.ndarray:
+        y = np.array([lus[h].solve(R[h]) for h in hs])
+        corr = (T @ joint_values(y)).reshape(nb, nj)[H:]
+        return y - np.einsum("hnj,hj->hn", Zpos, corr)
+
+    def Ch_plus_Mh(V1: np.ndarray, V2: np.ndarray) -> np.ndarray:
+        """Mh V2 + Ch V1 on the blocks k = 0..H."""
+        g = (Gm @ joint_values(V1)).reshape(nb, nj)[H:]
+        return (Cc @ V1.T + Mc @ (V2 + shift * V1).T).T + g @ S0.Ad.T
+
+    Zpos = np.array(Zb[H:])                                 # H_k^{-1} A, k = 0..H: (H+1, n, nj)
     m = nb * n
 
     def op(w: np.ndarray) -> np.ndarray:
         w1, w2 = w[:m], w[m:]
-        y1 = -Kh_inv(Mh(w2) + Ch(w1))
-        return np.concatenate([y1, w1])
+        y1 = -Kh_inv(Ch_plus_Mh(to_blocks(w1), to_blocks(w2)))
+        return np.concatenate([to_real(y1), w1])
 
-    L = spla.LinearOperator((2 * m, 2 * m), matvec=op, dtype=complex)
-    v0 = np.random.default_rng(2024).standard_normal(2 * m).astype(complex)
+    L = spla.LinearOperator((2 * m, 2 * m), matvec=op, dtype=float)
+    v0 = np.random.default_rng(2024).standard_normal(2 * m)
     kk_ = int(min(k, 2 * m - 2))
-    nu = spla.eigs(L, k=kk_, which="LM", tol=1e-9, v0=v0, ncv=min(2 * m, max(2 * kk_ + 1, 12)),
+    nu = spla.eigs(L, k=kk_, which="LM", tol=1e-9, v0=v0, ncv=min(2 * m, 2 * kk_ + 1),
                    return_eigenvectors=False)
     lam = 1.0 / nu
     lam = lam[np.abs(lam.imag) <= 0.5 * omega * (1 + 1e-9)]
