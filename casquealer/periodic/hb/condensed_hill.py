@@ -113,11 +113,10 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
     for a in range(nb):
         W[a * nj:(a + 1) * nj, a * nj:(a + 1) * nj] = S0.A.T @ Zb[a]
     T = np.linalg.solve(np.eye(nb * nj) + Sm @ W, Sm)
-    M, C, A = S0.M, S0.Cc, S0.A
     # real coordinates of the conjugate-symmetric vectors (p_{-k} = conj(p_k)): p_0 real, Re and Im of
     # p_1..p_H; the Hill operators commute with that symmetry, so Arnoldi runs on the real operator
     # (the same eigenvalues) with H + 1 harmonic blocks instead of 2 H + 1
-    Mc, Cc = M.astype(complex), C.astype(complex)
+    Mc, Cc = S0.M.astype(complex), S0.Cc.astype(complex)
     hs = np.arange(H + 1)                                   # the blocks kept: k = 0..H (index H + k in ks)
     shift = 2j * omega * hs[:, None]
 
