@@ -9,7 +9,7 @@ from casquealer.core.sparse_lu import BandedLU, SparseFactoriser
 
 def _shuffled_chain(n, rng, complex_=True):
     """A tridiagonal (chain) matrix with its DOFs numbered at random: banded only after reordering."""
-    main = 4.0 + rng.random(n)
+    main = 0.1 * rng.random(n)          # not diagonally dominant: the LU pivots
     off = -1.0 - rng.random(n - 1)
     A = sp.diags([off, main, off * 0.7], [-1, 0, 1], format="csr")
     if complex_:
@@ -30,6 +30,7 @@ def test_banded_route_solves_like_dense_lapack(complex_):
     dense = A.toarray()
     assert np.allclose(lu.solve(B), np.linalg.solve(dense, B), rtol=1e-12, atol=1e-12)
     assert np.allclose(lu.solve(B[:, 0], trans="T"), np.linalg.solve(dense.T, B[:, 0]), rtol=1e-12, atol=1e-12)
+    assert np.allclose(lu.solve(B + 1j * B, trans="T"), np.linalg.solve(dense.T, B + 1j * B), rtol=1e-12, atol=1e-12)
     # the data-array route (a matrix on the pattern itself) gives the same factorisation
     sorted_ = A.copy()
     sorted_.sort_indices()

@@ -39,8 +39,10 @@ class BandedLU:
 
     def solve(self, B: np.ndarray, trans: str = "N") -> np.ndarray:
         """A^{-1} B (``trans="T"``: A^{-T} B) for B of shape (n,) or (n, k)."""
-        rhs = np.asarray(B)[self.perm].astype(np.result_type(self.dtype, np.asarray(B).dtype), copy=False)
-        x, info = self._gbtrs(self.lu, self.kl, self.ku, rhs, self.piv, trans=0 if trans == "N" else 1)
+        B = np.asarray(B)
+        if np.result_type(self.dtype, B.dtype) != self.dtype:  # a real factorisation, complex right-hand sides: both parts
+            return self.solve(B.real, trans) + 1j * self.solve(B.imag, trans)
+        x, info = self._gbtrs(self.lu, self.kl, self.ku, B[self.perm], self.piv, trans=0 if trans == "N" else 1)
         out = np.empty_like(x)
         out[self.perm] = x
         return out
