@@ -102,10 +102,10 @@ class DynamicStiffness:
         return self._lus[key]
 
     def solve(self, h: int, omega: float, B: np.ndarray, trans: str = "N") -> np.ndarray:
-        """H_h(omega)^{-1} B (``trans="T"``: H_h^{-T} B). Its accuracy is that of the structure: a chain
-        of very stiff springs and small masses (the embedded brake at n = 100 000) gives residuals
-        accurate to about 1e-9 only (an iterative refinement step does not improve it: the rounding
-        is in H itself), so such models need a corrector tolerance above that (newton_tol=1e-8)."""
+        """H_h(omega)^{-1} B (``trans="T"``: H_h^{-T} B). On a chain of very stiff springs and small
+        masses (the embedded brake at n = 100 000: springs 1e9, masses 1e-5) the banded LU leaves
+        residuals of about 1e-8 of the right-hand side, SuperLU about 1e-5 (measured): with SuperLU
+        such models needed a corrector tolerance of 1e-8, with the banded LU the default converges."""
         return self.factor(h, omega).solve(B, trans=trans)
 
     def dH_domega(self, h: int, omega: float, Z: np.ndarray) -> np.ndarray:
