@@ -82,7 +82,7 @@ def main():
     load0 = os.getloadavg()
     cells = {}
     for n in ns:
-        tol = 1e-8 if n >= 100000 else 1e-10
+        tol = 1e-9 if n >= 100000 else 1e-10  # the stiff chain at n = 100 000: see README, matrix models
         routes = [(H, True) for H in ([1], [1, 3, 5])] + ([(H, False) for H in ([1], [1, 3, 5])] if n <= 100 else [])
         for _rep in range(2):  # interleaved: every route once, then again
             for H, cond in routes:
@@ -111,7 +111,7 @@ def main():
                          f"{slope([p[0] for p in pts], [p[2] for p in pts]):.2f}; memory: "
                          f"{slope([p[0] for p in pts], [p[3] for p in pts]):.2f}")
     if not args.no_target and not args.quick:
-        t = child(100000, [1], True, steps=100, stability=True, tol=1e-8, timeout=1800)
+        t = child(100000, [1], True, steps=100, stability=True, tol=1e-9, timeout=1800)
         lines += ["", "target run, n = 100 000, HB {1} condensed, 100 steps with stability: " + json.dumps(t)]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -104,8 +104,8 @@ class DynamicStiffness:
     def solve(self, h: int, omega: float, B: np.ndarray, trans: str = "N") -> np.ndarray:
         """H_h(omega)^{-1} B (``trans="T"``: H_h^{-T} B). On a chain of very stiff springs and small
         masses (the embedded brake at n = 100 000: springs 1e9, masses 1e-5) the banded LU leaves
-        residuals of about 1e-8 of the right-hand side, SuperLU about 1e-5 (measured): with SuperLU
-        such models needed a corrector tolerance of 1e-8, with the banded LU the default converges."""
+        residuals of about 1e-8 of the right-hand side, SuperLU about 1e-5 (measured); the corrector
+        then reaches 1e-9, not always the default 1e-10 (README, matrix models)."""
         return self.factor(h, omega).solve(B, trans=trans)
 
     def dH_domega(self, h: int, omega: float, Z: np.ndarray) -> np.ndarray:
@@ -549,13 +549,15 @@ class CondensedHBEquations(PeriodicEquations):
         return self.method.branch_stability(self, branch, datas)
 
 
-def condense_above() -> int:
-    """The number of DOFs above which HarmonicBalance condenses a matrix model by default (see
-    benchmarks/bench_matrix_models.py)."""
-    return CONDENSE_ABOVE
+def condense_above(harmonics: Sequence[int]) -> int:
+    """The number of DOFs above which HarmonicBalance condenses a matrix model by default: where the
+    uncondensed HB would have more than ``CONDENSE_UNKNOWNS`` unknowns (n (2 len(harmonics) + 1))."""
+    return int(CONDENSE_UNKNOWNS // (2 * sum(1 for h in harmonics if h > 0) + 1))
 
 
-#: measured crossover (benchmarks/bench_matrix_models.py; ms per point of 40-step branches of the embedded
-#: brake, uncondensed vs condensed: n = 32: HB {1} 1.0 vs 4.5, {1,3,5} 6.9 vs 8.4; n = 64: 6.8 vs 6.6, 55.8 vs 13.8):
-#: above it the uncondensed dense Jacobian of (n x coefficients)^2 entries costs more than the condensed LUs
-CONDENSE_ABOVE = 50
+#: measured crossover (session 5; ms per point of 40-step branches of the embedded brake, uncondensed vs
+#: condensed, medians of two interleaved runs): HB {1}: n = 100: 2.45 vs 4.54, n = 150: 8.8 vs 4.9;
+#: HB {1,3,5}: n = 32: 2.9 vs 7.7, n = 64: 10.9 vs 7.4, n = 200: 144 vs 7.5. Both cross where the
+#: uncondensed HB has 300 to 450 unknowns: its dense (n x coefficients)^2 Jacobian then costs more
+#: than the condensed route's per-harmonic LUs
+CONDENSE_UNKNOWNS = 350

@@ -165,7 +165,7 @@ class HarmonicBalance(Discretisation):
             if self.condense:
                 raise ParameterError(f"condense=True needs a matrix model (cq.MatrixModel); {model.describe()} is not one")
             return False
-        use = model.n > condense_above() if self.condense is None else bool(self.condense)
+        use = model.n > condense_above(self.harmonics) if self.condense is None else bool(self.condense)
         if use and self.forces != "aft":
             raise ParameterError(f"the condensed HB computes the joint forces by AFT (forces='aft'), got "
                                  f"forces={self.forces!r}; or give condense=False")

@@ -29,7 +29,8 @@ def run(out, quick=False):
     cea = complex_eigenvalues(model, BAND, kx=20.0)
     hps = cea_hopf_points(model, "kx", (3, 40), BAND, n=8)
     br = continuation(model, "kx", start=hps[0], method=HarmonicBalance([1]), bounds=(3, 40),
-                      options=ContinuationOptions(max_steps=100, progress=False))
+                      options=ContinuationOptions(max_steps=100, progress=False,
+                                                  newton_tol=1e-9 if n >= 100_000 else 1e-10))  # README: stiff chains
     files = [str(plot_bifurcation([br], out / "embedded_brake_x.png", dof="x", labels=[f"HB {{1}}, n = {n}"],
                                   title=f"Embedded brake module (n = {n}): x amplitude vs kx")),
              str(br.save(out / "embedded_brake_hb1.json")), str(cea.to_csv(out / "embedded_brake_cea.csv"))]
