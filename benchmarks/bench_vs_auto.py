@@ -259,17 +259,8 @@ def plots(res: dict, out: str) -> list[str]:
             xs = [n for n in ntsts if runs[key][n]]
             if xs:
                 ax.loglog(xs, [_median(runs[key][n], "ms_per_point") for n in xs], style, label=label)
-        ax.set_xticks(ntsts, [str(n) for n in ntsts])
-        ax.minorticks_off()
-        ax.set_xlabel("NTST (mesh intervals, NCOL 4)")
-        ax.set_ylabel("wall time per point [ms]")
         ax.set_title(f"kx family, Floquet at every point ({res['info']['collocation_path']})", fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-        files.append(os.path.join(out, "cost_vs_ntst.png"))
-        fig.tight_layout()
-        fig.savefig(files[-1], dpi=120)
-        plt.close(fig)
+        files.append(_save_loglog(fig, ax, ntsts, "NTST (mesh intervals, NCOL 4)", os.path.join(out, "cost_vs_ntst.png")))
     hb = [rows for rows in runs["hb"].values() if rows]
     if hb:
         fig, ax = plt.subplots(figsize=(6, 4.2))
@@ -279,17 +270,25 @@ def plots(res: dict, out: str) -> list[str]:
         ref_n, ref = _auto_reference(res)
         if ref:
             ax.axhline(ref, color="k", ls=":", label=f"AUTO-07p collocation point, NTST {ref_n}")
-        ax.set_xticks(xs, [str(x) for x in xs])
-        ax.minorticks_off()
-        ax.set_xlabel("number of harmonics (odd sets {1, 3, ..., H})")
-        ax.set_ylabel("wall time per point [ms]")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-        files.append(os.path.join(out, "cost_vs_harmonics.png"))
-        fig.tight_layout()
-        fig.savefig(files[-1], dpi=120)
-        plt.close(fig)
+        files.append(_save_loglog(fig, ax, xs, "number of harmonics (odd sets {1, 3, ..., H})",
+                                  os.path.join(out, "cost_vs_harmonics.png")))
     return files
+
+
+def _save_loglog(fig, ax, xs: list, xlabel: str, path: str) -> str:
+    """Ticks at the measured xs, labels, grid and legend of a cost-per-point plot; written to path."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xticks(xs, [str(x) for x in xs])
+    ax.minorticks_off()
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("wall time per point [ms]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def main(argv=None) -> int:

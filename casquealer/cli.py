@@ -59,18 +59,7 @@ def _finite_float(text: str) -> float:
 
 def make_model(name: str, settings: list[str] | None):
     """Model by CLI name (:data:`casquealer.models.catalog.MODELS`) with ``NAME=VALUE`` overrides."""
-
-    model = named_model(name)
-    overrides = {}
-    for item in settings or []:
-        if "=" not in item:
-            raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
-        key, val = item.split("=", 1)
-        try:
-            overrides[key.strip()] = float(val)
-        except ValueError:
-            raise ParameterError(f"--set {key}: {val!r} is not a number") from None
-    return model.with_params(**overrides)
+    return named_model(name).with_params(**_overrides(settings))
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
@@ -314,6 +303,7 @@ def _write_run_report(studies, results, out, quick, wall, log, not_run):
 
 
 def _overrides(settings: list[str] | None) -> dict[str, float]:
+    """The ``--set NAME=VALUE`` items as a dict of floats."""
     out = {}
     for item in settings or []:
         if "=" not in item:

@@ -333,20 +333,14 @@ class MatrixModel(MechanicalModel):
             return force * Minv
         return ca.mtimes(Minv, force)
 
+    def mass_solve(self, force: ca.SX, p: ParamSymbols) -> ca.SX:
+        """M^{-1} force with the inverse kept (diagonal or dense) instead of a symbolic solve."""
+        kind, Minv = self._mass_inverse(p)
+        return self._apply_mass_inverse(kind, Minv, force)
+
     def _build_rhs(self, y, p):
         self.check_symbolic()
-        n = self.n
-        q, qd, w = y[:n], y[n:2 * n], y[2 * n:]
-        kind, Minv = self._mass_inverse(p)
-        force = self.external_force(p) - ca.mtimes(self.damping_matrix(p), qd) \
-            - ca.mtimes(self.stiffness_matrix(p), q) - self.nonlinear_force(q, qd, w, p)
-        parts = [qd, self._apply_mass_inverse(kind, Minv, force)]
-        if self.n_internal:
-            A = self.joint_directions(p)
-            u, ud = ca.mtimes(A.T, q), ca.mtimes(A.T, qd)
-            ws = self._split_internal(w)
-            parts += [att.joint.internal_rhs(u[j], ud[j], ws[j], p) for j, att in enumerate(self.attachments)]
-        return ca.vertcat(*parts)
+        return super()._build_rhs(y, p)
 
     @shared_cached
     def _linearization(self) -> ca.Function:

@@ -145,14 +145,17 @@ class MechanicalModel(System):
         A = self.joint_directions(p)
         return ca.mtimes(A, self.joint_forces(ca.mtimes(A.T, q), ca.mtimes(A.T, qd), w, p))
 
+    def mass_solve(self, force: ca.SX, p: ParamSymbols) -> ca.SX:
+        """M^{-1} force, the accelerations of eq. (3)."""
+        M = self.mass_matrix(p)
+        return ca.solve(M, force) if self.n_dof > 1 else force / M
+
     def _build_rhs(self, y, p):
         n = self.n_dof
         q, qd, w = y[:n], y[n:2 * n], y[2 * n:]
-        M = self.mass_matrix(p)
         force = self.external_force(p) - ca.mtimes(self.damping_matrix(p), qd) \
             - ca.mtimes(self.stiffness_matrix(p), q) - self.nonlinear_force(q, qd, w, p)
-        qdd = ca.solve(M, force) if n > 1 else force / M
-        parts = [qd, qdd]
+        parts = [qd, self.mass_solve(force, p)]
         if self.n_internal:
             A = self.joint_directions(p)
             u, ud = ca.mtimes(A.T, q), ca.mtimes(A.T, qd)

@@ -165,6 +165,22 @@ def load_map_problem(path: str | Path):
     return mod.MAP
 
 
+def map_study(name: str, title: str, problem) -> Study:
+    """The study of a risk-map problem (:class:`~casquealer.analysis.risk_map.MapProblem`): the map
+    into the study's folder (``risk_map.json``, resumable; ``.csv``; ``.png``), quick: 8 x 8 cells."""
+
+    def run(out: Path, quick: bool = False) -> StudyResult:
+        from casquealer.analysis.risk_map import risk_map
+
+        mp = problem.resized(8, 8) if quick else problem
+        res = risk_map(mp.model, mp.grid1, mp.grid2, path=out / "risk_map.json", **mp.options)
+        res.plot(out / "risk_map.png")
+        files = [str(out / "risk_map.json"), str(res.save(out / "risk_map.csv")), str(out / "risk_map.png")]
+        return StudyResult(name, files, [], res.summary())
+
+    return Study(name, title, run, paper=False)
+
+
 def paper_studies() -> list[Study]:
     """All problems of the paper (modules ``casquealer/studies/paper/figNN_*.py``), in figure order.
 

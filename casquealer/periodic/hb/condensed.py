@@ -37,6 +37,7 @@ from casquealer.core.sparse_lu import SparseFactoriser
 from casquealer.core.system import ParamSymbols
 from casquealer.periodic.discretisation import PeriodicEquations
 from casquealer.periodic.hb.equations import (
+    FrequencyTail,
     coefficients_from_samples,
     default_n_time,
     derivative_matrix,
@@ -175,7 +176,7 @@ class CondensedResidual:
                               "uncondensed HB (HarmonicBalance(..., condense=False))")
 
 
-class CondensedHBEquations(PeriodicEquations):
+class CondensedHBEquations(FrequencyTail, PeriodicEquations):
     """HB of a matrix model condensed onto its joints (module docstring).
 
     Unknowns ``x = [joint coefficients, omega, param]``, the coefficients ordered as ``U[j, i]``
@@ -451,19 +452,9 @@ class CondensedHBEquations(PeriodicEquations):
         raise CasquealerError("the condensed HB has no symbolic residual (fold curves, extended systems): use "
                               "HarmonicBalance(..., condense=False) on a small model")
 
-    def param_slots(self, names) -> list[int]:
-        return [self.model.param_index(n) for n in names]
-
-    def omega(self, x: np.ndarray) -> float:
-        return float(x[-2])
-
-    def period_of(self, x: np.ndarray) -> float:
-        return float(2 * np.pi / x[-2])
-
-    def weights(self, param_weight: float = 1.0) -> np.ndarray:
-        w = np.ones(self.n_x + 2)
-        w[-1] = param_weight
-        return w
+    @property
+    def n_orbit_unknowns(self) -> int:
+        return self.n_x
 
     def orbit_size(self, x: np.ndarray) -> float:
         return float(np.linalg.norm(x[:-2]))

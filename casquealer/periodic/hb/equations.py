@@ -142,7 +142,33 @@ class _Layout:
         return self.n_dof * self.n_coef
 
 
-class HBEquations(PeriodicEquations):
+class FrequencyTail:
+    """The unknowns x = [orbit coefficients (``n_orbit_unknowns``), omega, parameter] shared by the HB
+    discretisations: the parameters' data slots, the frequency, the period and the arclength weights."""
+
+    model: MechanicalModel
+
+    @property
+    def n_orbit_unknowns(self) -> int:
+        raise NotImplementedError
+
+    def param_slots(self, names) -> list[int]:
+        """Data = [parameter vector, phase reference]: a parameter's slot is its index."""
+        return [self.model.param_index(n) for n in names]
+
+    def omega(self, x: np.ndarray) -> float:
+        return float(x[-2])
+
+    def period_of(self, x: np.ndarray) -> float:
+        return float(2 * np.pi / x[-2])
+
+    def weights(self, param_weight: float = 1.0) -> np.ndarray:
+        w = np.ones(self.n_orbit_unknowns + 2)
+        w[-1] = param_weight
+        return w
+
+
+class HBEquations(FrequencyTail, PeriodicEquations):
     """The harmonic-balance equations of a :class:`~casquealer.models.mechanical.MechanicalModel`
     (bound form of the :class:`~casquealer.periodic.hb.method.HarmonicBalance` descriptor).
 
@@ -513,20 +539,9 @@ class HBEquations(PeriodicEquations):
     def symbolic(self):
         return self.residual_function(self.param)
 
-    def param_slots(self, names) -> list[int]:
-        """Data = [parameter vector, phase reference]: a parameter's slot is its index."""
-        return [self.model.param_index(n) for n in names]
-
-    def omega(self, x: np.ndarray) -> float:
-        return float(x[-2])
-
-    def period_of(self, x: np.ndarray) -> float:
-        return float(2 * np.pi / x[-2])
-
-    def weights(self, param_weight: float = 1.0) -> np.ndarray:
-        w = np.ones(self.layout.n_x + self.n_extra + 2)
-        w[-1] = param_weight
-        return w
+    @property
+    def n_orbit_unknowns(self) -> int:
+        return self.layout.n_x + self.n_extra
 
     def orbit_size(self, x: np.ndarray) -> float:
         return float(np.linalg.norm(x[:-2]))

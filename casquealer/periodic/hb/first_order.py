@@ -52,6 +52,7 @@ from casquealer.periodic.branches import on_equilibrium
 from casquealer.periodic.discretisation import PeriodicEquations
 from casquealer.periodic.floquet import FloquetResult
 from casquealer.periodic.hb.equations import (
+    FrequencyTail,
     coefficients_from_samples,
     default_n_time,
     derivative_matrix,
@@ -69,7 +70,7 @@ __all__ = ["FirstOrderHBEquations", "hill_exponents_first_order", "monodromy_fir
            "first_order_stability_results"]
 
 
-class FirstOrderHBEquations(PeriodicEquations):
+class FirstOrderHBEquations(FrequencyTail, PeriodicEquations):
     """The harmonic-balance equations of any :class:`~casquealer.core.system.System` in first-order
     form (the bound form of :class:`~casquealer.periodic.hb.method.HarmonicBalance` for a model
     that is not a :class:`~casquealer.models.mechanical.MechanicalModel`); see the module docstring.
@@ -299,20 +300,9 @@ class FirstOrderHBEquations(PeriodicEquations):
         """The SX form of :meth:`residual_function` (the fold system differentiates slices of x)."""
         return self.residual_function(self.param, "SX")
 
-    def param_slots(self, names) -> list[int]:
-        """Data = [parameter vector, phase reference]: a parameter's slot is its index."""
-        return [self.model.param_index(n) for n in names]
-
-    def omega(self, x: np.ndarray) -> float:
-        return float(x[-2])
-
-    def period_of(self, x: np.ndarray) -> float:
-        return float(2 * np.pi / x[-2])
-
-    def weights(self, param_weight: float = 1.0) -> np.ndarray:
-        w = np.ones(self.n_x + 2)
-        w[-1] = param_weight
-        return w
+    @property
+    def n_orbit_unknowns(self) -> int:
+        return self.n_x
 
     def orbit_size(self, x: np.ndarray) -> float:
         """The norm of the non-constant coefficients (zero at the equilibrium, wherever it is)."""

@@ -252,19 +252,7 @@ class HarmonicBalance(Discretisation):
             k = self.phase_dof if self.phase_dof is not None else int(np.argmax(np.abs(np.fft.rfft(q, axis=0)[1])))
             E = self.bind(base, param, phase_dof=k)
             c0 = E.from_samples(q)
-        x0 = np.concatenate([c0, [omega0, base.param(param)]])
-        start_row = np.zeros(len(x0))
-        start_row[E.coef_index("a", E.harmonics[0], E.phase_dof)] = 1.0
-        guess_norm = np.linalg.norm(c0)
-
-        def start_check(x):
-            if np.linalg.norm(x[:-2]) < 1e-6 * guess_norm:
-                return ("the start point collapsed to the equilibrium (trivial solution q = 0): no periodic "
-                        "solution near the guess")
-            return None
-
-        hopf = isinstance(start, HopfPoint)
-        return StartPlan(E, x0, E.data_value(x0), base, hopf, start_row if hopf else None, start_check)
+        return _coefficient_start(E, c0, omega0, base, param, isinstance(start, HopfPoint))
 
     def _prepare_condensed(self, model: MatrixModel, param: str, start: Any, options) -> StartPlan:
         """The start of a condensed branch: at a Hopf point, the joints' deflections of the mode
@@ -288,19 +276,7 @@ class HarmonicBalance(Discretisation):
                 int(np.argmax(np.abs(np.fft.rfft(u, axis=0)[1])))
             E = self.bind(base, param, phase_dof=k)
             c0 = E.from_samples(u)
-        x0 = np.concatenate([c0, [omega0, base.param(param)]])
-        start_row = np.zeros(len(x0))
-        start_row[E.coef_index("a", E.harmonics[0], E.phase_dof)] = 1.0
-        size0 = np.linalg.norm(c0)
-
-        def start_check(x):
-            if np.linalg.norm(x[:-2]) < 1e-6 * size0:
-                return ("the start point collapsed to the equilibrium (trivial solution q = 0): no periodic "
-                        "solution near the guess")
-            return None
-
-        hopf = isinstance(start, HopfPoint)
-        return StartPlan(E, x0, E.data_value(x0), base, hopf, start_row if hopf else None, start_check)
+        return _coefficient_start(E, c0, omega0, base, param, isinstance(start, HopfPoint))
 
     def _prepare_first_order(self, model: System, param: str, start: Any, options) -> StartPlan:
         """The start of a branch of a first-order system: from a Hopf point, the orbit y_e + amp Re(v
@@ -392,3 +368,21 @@ class HarmonicBalance(Discretisation):
 
         return StartPlan(E, x_src, E.data_value(x_src), base, watch_equilibrium=False, monitors=[slip_onset],
                          accept=lambda xk, xn: E.admissible(xn) is None)
+
+
+def _coefficient_start(E, c0: np.ndarray, omega0: float, base: System, param: str, hopf: bool) -> StartPlan:
+    """The start plan from coefficients c0 at frequency omega0: x0 = [c0, omega0, parameter]; from a
+    Hopf point the first harmonic's cosine at the phase DOF is held (its amplitude fixed, the parameter
+    free); a start that collapses onto the equilibrium is refused."""
+    x0 = np.concatenate([c0, [omega0, base.param(param)]])
+    start_row = np.zeros(len(x0))
+    start_row[E.coef_index("a", E.harmonics[0], E.phase_dof)] = 1.0
+    size0 = np.linalg.norm(c0)
+
+    def start_check(x):
+        if np.linalg.norm(x[:-2]) < 1e-6 * size0:
+            return ("the start point collapsed to the equilibrium (trivial solution q = 0): no periodic "
+                    "solution near the guess")
+        return None
+
+    return StartPlan(E, x0, E.data_value(x0), base, hopf, start_row if hopf else None, start_check)

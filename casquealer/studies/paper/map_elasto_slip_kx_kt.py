@@ -10,20 +10,10 @@ from the periodic states simulations reach (the isola has no Hopf point).
 ``casquealer run map_elasto_slip_kx_kt [--quick]`` too (a local Dask cluster, quick: 8 x 8 cells).
 """
 
-from casquealer.analysis.risk_map import MapProblem, risk_map
+from casquealer.analysis.risk_map import MapProblem
 from casquealer.models.brake import BrakeModel
-from casquealer.studies.study import Study, StudyResult
+from casquealer.studies.study import map_study
 
 #: kt = 60 (Fig. 10) is a row of the grid: 2.5 + 23 * 2.5
 MAP = MapProblem(BrakeModel.paper("elasto-slip"), ("kx", 3.0, 50.0, 40), ("kt", 2.5, 100.0, 40), {"dof": "x"})
-
-
-def run(out, quick=False):
-    problem = MAP.resized(8, 8) if quick else MAP
-    res = risk_map(problem.model, problem.grid1, problem.grid2, path=out / "risk_map.json", **problem.options)
-    res.plot(out / "risk_map.png")
-    files = [str(out / "risk_map.json"), str(res.save(out / "risk_map.csv")), str(out / "risk_map.png")]
-    return StudyResult("map_elasto_slip_kx_kt", files, [], res.summary())
-
-
-PROBLEM = Study("map_elasto_slip_kx_kt", "Squeal-risk map kx x kt, elasto-slip joint", run, paper=False)
+PROBLEM = map_study("map_elasto_slip_kx_kt", "Squeal-risk map kx x kt, elasto-slip joint", MAP)

@@ -10,19 +10,9 @@ supercritical (Fig. 5a). The grid avoids knl = 0 (a linear joint: a vertical bra
 ``casquealer run map_polynomial_kx_knl [--quick]`` too (a local Dask cluster, quick: 8 x 8 cells).
 """
 
-from casquealer.analysis.risk_map import MapProblem, risk_map
+from casquealer.analysis.risk_map import MapProblem
 from casquealer.models.brake import BrakeModel
-from casquealer.studies.study import Study, StudyResult
+from casquealer.studies.study import map_study
 
 MAP = MapProblem(BrakeModel.paper("polynomial"), ("kx", 3.0, 40.0, 40), ("knl", -5.0, 5.0, 40), {"dof": "x"})
-
-
-def run(out, quick=False):
-    problem = MAP.resized(8, 8) if quick else MAP
-    res = risk_map(problem.model, problem.grid1, problem.grid2, path=out / "risk_map.json", **problem.options)
-    res.plot(out / "risk_map.png")
-    files = [str(out / "risk_map.json"), str(res.save(out / "risk_map.csv")), str(out / "risk_map.png")]
-    return StudyResult("map_polynomial_kx_knl", files, [], res.summary())
-
-
-PROBLEM = Study("map_polynomial_kx_knl", "Squeal-risk map kx x knl, polynomial joint", run, paper=False)
+PROBLEM = map_study("map_polynomial_kx_knl", "Squeal-risk map kx x knl, polynomial joint", MAP)
