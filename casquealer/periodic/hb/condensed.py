@@ -38,6 +38,7 @@ from casquealer.core.system import ParamSymbols
 from casquealer.periodic.discretisation import PeriodicEquations
 from casquealer.periodic.hb.equations import (
     FrequencyTail,
+    coefficient_row,
     coefficients_from_samples,
     default_n_time,
     derivative_matrix,
@@ -239,13 +240,7 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
 
     def coef_index(self, kind: str, h: int, joint: int) -> int:
         """Index in x of coefficient ``kind`` ('c', 'a' or 'b') of harmonic h of a joint."""
-        if kind == "c":
-            if not self.constant:
-                raise KeyError("no constant term")
-            j = 0
-        else:
-            j = (1 if self.constant else 0) + 2 * self.harmonics.index(h) + (0 if kind == "a" else 1)
-        return j * self.n_joints + joint
+        return coefficient_row(kind, h, self.harmonics, self.constant) * self.n_joints + joint
 
     def coefficients(self, x: np.ndarray) -> np.ndarray:
         """Joint coefficient matrix U (n_coef, n_joints)."""

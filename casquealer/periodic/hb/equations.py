@@ -142,6 +142,16 @@ class _Layout:
         return self.n_dof * self.n_coef
 
 
+def coefficient_row(kind: str, h: int, harmonics: Sequence[int], constant: bool) -> int:
+    """Row of coefficient ``kind`` ('c': the constant, 'a': cos h theta, 'b': sin h theta) in the
+    coefficient matrix of the basis [1 if ``constant``], cos h theta, sin h theta for h in ``harmonics``."""
+    if kind == "c":
+        if not constant:
+            raise KeyError("no constant term")
+        return 0
+    return (1 if constant else 0) + 2 * list(harmonics).index(h) + (0 if kind == "a" else 1)
+
+
 class FrequencyTail:
     """The unknowns x = [orbit coefficients (``n_orbit_unknowns``), omega, parameter] shared by the HB
     discretisations: the parameters' data slots, the frequency, the period and the arclength weights."""
@@ -256,13 +266,7 @@ class HBEquations(FrequencyTail, PeriodicEquations):
 
     def coef_index(self, kind: str, h: int, dof: int) -> int:
         """Index in x of coefficient ``kind`` ('c', 'a' or 'b') of harmonic h of a DOF."""
-        if kind == "c":
-            if not self.constant:
-                raise KeyError("no constant term")
-            j = 0
-        else:
-            j = (1 if self.constant else 0) + 2 * self.harmonics.index(h) + (0 if kind == "a" else 1)
-        return j * self.layout.n_dof + dof
+        return coefficient_row(kind, h, self.harmonics, self.constant) * self.layout.n_dof + dof
 
     def coefficients(self, x: np.ndarray) -> np.ndarray:
         """Coefficient matrix X (n_coef, n_dof) from an unknown vector."""

@@ -53,6 +53,7 @@ from casquealer.periodic.discretisation import PeriodicEquations
 from casquealer.periodic.floquet import FloquetResult
 from casquealer.periodic.hb.equations import (
     FrequencyTail,
+    coefficient_row,
     coefficients_from_samples,
     default_n_time,
     derivative_matrix,
@@ -147,8 +148,7 @@ class FirstOrderHBEquations(FrequencyTail, PeriodicEquations):
 
     def coef_index(self, kind: str, h: int, state: int) -> int:
         """Index in x of coefficient ``kind`` ('c', 'a' or 'b') of harmonic h of a state."""
-        j = 0 if kind == "c" else 1 + 2 * self.harmonics.index(h) + (0 if kind == "a" else 1)
-        return j * self.n + state
+        return coefficient_row(kind, h, self.harmonics, True) * self.n + state
 
     def coefficients(self, x: np.ndarray) -> np.ndarray:
         """Coefficient matrix X (n_coef, n_states) of an unknown vector."""
