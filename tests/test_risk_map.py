@@ -89,6 +89,20 @@ def test_polynomial_joint_cells_between_the_hopf_points_are_linearly_unstable(po
     assert res.cell(kx=7.3, knl=-5.0)["class"] == "quiet"  # supercritical (Fig. 5a): no cycle below the Hopf point
 
 
+def test_elasto_slip_cells_between_the_hopf_points_of_fig8a_are_linearly_unstable(elasto):
+    # paper Fig. 8a (kx = 11): the equilibrium loses stability at a Hopf point "around" kt = 4 and regains
+    # it at one "around" kt = 32 (the joint is stuck at the equilibrium: linear stability with kt)
+    res = cq.risk_map(elasto, ("kx", 10.0, 12.0, 3), ("kt", 2.0, 50.0, 7), scheduler="serial", starts=0,
+                      extend=0.0, progress=False)
+    column = [c for c in res.cells if c["kx"] == 11.0]
+    assert [c["kt"] for c in column] == [2.0, 10.0, 18.0, 26.0, 34.0, 42.0, 50.0]
+    for c in column:
+        if 4.5 < c["kt"] < 31.5:
+            assert c["class"] == "linearly_unstable" and c["max_real"] > 0, c
+        elif c["kt"] < 3.5 or c["kt"] > 32.5:
+            assert c["max_real"] < 0 and c["class"] != "linearly_unstable", c
+
+
 @pytest.mark.slow
 def test_isola_cells_at_kt_60_are_hidden_squeal(elasto):
     # paper Fig. 10: at kt = 60 the equilibrium is linearly stable for kx in [3, 50], and an isola with a
