@@ -1,6 +1,7 @@
 """``python -m casquealer`` and the ``casquealer`` command: the command line, with Ctrl-C answered
 from the first instant (before the library's modules are imported) by exit code 130 and one line."""
 
+import os
 import signal
 import sys
 
@@ -13,7 +14,15 @@ def main() -> int:
     signal.signal(signal.SIGINT, early_interrupt)
     from casquealer.cli import main as cli_main  # replaces the handler while a command runs
 
-    return cli_main()
+    code = cli_main()
+    if code == 130:
+        # an interrupt that reached an import (a nested code evaluation) leaves CPython's "unhandled
+        # KeyboardInterrupt" flag set, and the interpreter would end by killing itself with SIGINT
+        # (exit status -2) whatever this returns: end here with 130 (nothing is left to clean up)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    return code
 
 
 if __name__ == "__main__":

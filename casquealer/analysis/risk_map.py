@@ -512,6 +512,10 @@ def _nan_to_none(obj):
 # -- scheduling -----------------------------------------------------------------------------------
 def _dask_client(scheduler: Any, workers: int | None):
     """(client, cluster to close or None, description) for ``scheduler``."""
+    if not (scheduler is None or scheduler == "local" or (isinstance(scheduler, str) and "://" in scheduler)
+            or (not isinstance(scheduler, str) and hasattr(scheduler, "submit"))):
+        raise ParameterError(f"scheduler={scheduler!r}: use 'serial', 'local' (default), a Dask scheduler address "
+                             f"'tcp://HOST:PORT' or a dask.distributed Client")
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
@@ -536,8 +540,7 @@ def _dask_client(scheduler: Any, workers: int | None):
             return Client(scheduler, timeout=20), None, f"the Dask scheduler at {scheduler}"
         except OSError as exc:
             raise CasquealerError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-    raise ParameterError(f"scheduler={scheduler!r}: use 'serial', 'local' (default), a Dask scheduler address "
-                         f"'tcp://HOST:PORT' or a dask.distributed Client")
+    raise ParameterError(f"scheduler={scheduler!r} is not a dask.distributed Client")
 
 
 def _say(progress: bool | Callable[[str], None], text: str) -> None:

@@ -6,13 +6,17 @@ signal is seen by CasADi's own interrupt check, which turns it into a solver fai
 numerical failure and go on from. :func:`installed` puts a handler in place that records the
 request before raising :class:`KeyboardInterrupt`; :func:`check` re-raises it from wherever the
 library resumes (every continuation step, every point of a stability loop, every study), so the
-request is honoured even when the exception it first raised was swallowed on the way.
+request is honoured even when the exception it first raised was swallowed on the way. A
+KeyboardInterrupt raised where Python cannot propagate it (a weakref callback or ``__del__`` run by
+the garbage collector) is dropped silently instead of printed as "Exception ignored": it is recorded,
+and :func:`check` raises it again.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from typing import Iterator
 
@@ -49,8 +53,17 @@ def installed() -> Iterator[None]:
         yield
         return
     previous = signal.signal(signal.SIGINT, _handler)
+    previous_hook = sys.unraisablehook
+
+    def unraisable(info) -> None:
+        if isinstance(info.exc_value, KeyboardInterrupt) and _state["requested"]:
+            return  # recorded: check() raises it where the library resumes
+        previous_hook(info)
+
+    sys.unraisablehook = unraisable
     reset()
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = previous_hook

@@ -128,6 +128,7 @@ def import_problem(path: str | Path):
     except SyntaxError as exc:
         raise CasquealerError(f"{path}:{exc.lineno}: syntax error: {exc.msg}") from None
     except ImportError as exc:
+        interrupt.check()  # Ctrl-C during an extension module's initialisation surfaces as an ImportError
         raise CasquealerError(f"{path}: cannot import: {exc}") from None
     mod.__problem_path__ = path
     return mod
