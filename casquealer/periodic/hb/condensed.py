@@ -485,11 +485,6 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
             return v
         return weighted
 
-    def at_equilibrium(self, x: np.ndarray, value: float, omega: float) -> np.ndarray:
-        x = np.zeros_like(x)
-        x[-2:] = omega, value
-        return x
-
     def equilibrium_of(self, x: np.ndarray, value: float | None = None) -> np.ndarray:
         """The equilibrium (the origin without static load; else the constant term's structure)."""
         y = np.zeros(self.model.n_states)

@@ -177,6 +177,12 @@ class FrequencyTail:
         w[-1] = param_weight
         return w
 
+    def at_equilibrium(self, x: np.ndarray, value: float, omega: float) -> np.ndarray:
+        """The unknowns of the equilibrium at the origin (every coefficient zero) at ``value``."""
+        x = np.zeros_like(x)
+        x[-2:] = omega, value
+        return x
+
 
 class HBEquations(FrequencyTail, PeriodicEquations):
     """The harmonic-balance equations of a :class:`~casquealer.models.mechanical.MechanicalModel`
@@ -586,11 +592,6 @@ class HBEquations(FrequencyTail, PeriodicEquations):
             v[-2:] *= np.sqrt(w[-2:])
             return v
         return weighted
-
-    def at_equilibrium(self, x: np.ndarray, value: float, omega: float) -> np.ndarray:
-        x = np.zeros_like(x)
-        x[-2:] = omega, value
-        return x
 
     def pack(self, orbit) -> np.ndarray:
         _, Y = orbit.sample(max(256, 4 * self.n_time))
