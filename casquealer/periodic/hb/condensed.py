@@ -44,7 +44,9 @@ from casquealer.periodic.hb.equations import (
     derivative_matrix,
     dft_matrices,
     fourier_basis,
+    needs_constant,
     phase_normalised,
+    positive_harmonics,
 )
 from casquealer.periodic.measures import N_MEASURE, signal_measures
 from casquealer.periodic.orbit import PeriodicOrbit
@@ -71,16 +73,17 @@ class DynamicStiffness:
                 m += step * base["d"][p]["M"]
         self.k, self.c, self.m = k, c, m
         self.derivatives = base["d"]
-        self.M, self.Kc, self.Cc = self.matrix(m), self.matrix(k), self.matrix(c)
+        self.M, self.Cc = self.matrix(m), self.matrix(c)
         self._lus: dict = {}
 
     def matrix(self, data: np.ndarray) -> sp.csc_matrix:
         P = self.pattern
         return sp.csc_matrix((data, P.indices, P.indptr), shape=P.shape)
 
-    def H(self, h: int, omega: float) -> sp.csc_matrix:
+    def H_data(self, h: int, omega: float) -> np.ndarray:
+        """The entries of H_h(omega) = K + N - (h omega)^2 M + i h omega (D + G) on the pattern."""
         hw = h * omega
-        return self.matrix((self.k - hw * hw * self.m) + 1j * hw * self.c)
+        return (self.k - hw * hw * self.m) + 1j * hw * self.c
 
     def dH_dp(self, param: str, h: int, omega: float) -> sp.csc_matrix:
         """dH_h/dp = dK/dp + dN/dp - (h omega)^2 dM/dp + i h omega (dD/dp + dG/dp)."""
@@ -93,8 +96,7 @@ class DynamicStiffness:
         key = (int(h), float(omega))
         if key not in self._lus:
             try:
-                hw = h * omega
-                lu = self.factoriser.factor((self.k - hw * hw * self.m) + 1j * hw * self.c)
+                lu = self.factoriser.factor(self.H_data(h, omega))
             except RuntimeError as exc:
                 raise ConvergenceError(f"condensed HB: the dynamic stiffness H_{h} is singular at omega = {omega:g} "
                                        f"({exc}): the linear structure without its joints resonates there") from None
@@ -205,14 +207,9 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
             raise CasquealerError("the condensed HB needs a matrix model (cq.MatrixModel)")
         if not model.attachments:
             raise CasquealerError("the condensed HB needs at least one joint")
-        hs = sorted({int(h) for h in harmonics})
-        has0 = bool(hs) and hs[0] == 0
-        hs = [h for h in hs if h > 0]
-        if not hs:
-            raise ParameterError("harmonic balance needs at least one harmonic > 0")
+        hs, has0 = positive_harmonics(harmonics)
         if constant is None:
-            odd = all(type(j).__name__ == "PolynomialJoint" for j in model.joints)
-            constant = has0 or bool(np.any(model.static_load != 0)) or not odd
+            constant = needs_constant(model, has0, model.static_load)
         self.model, self.harmonics, self.constant = model, tuple(hs), bool(constant)
         self.n_joints = len(model.attachments)
         smooth = all(j.smooth for j in model.joints)
@@ -247,7 +244,7 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
         return np.asarray(x[:self.n_x]).reshape(self.n_coef, self.n_joints)
 
     def _rows(self, h: int) -> tuple[int, int]:
-        j = (1 if self.constant else 0) + 2 * self.harmonics.index(h)
+        j = coefficient_row("a", h, self.harmonics, self.constant)
         return j, j + 1
 
     # -- the joint forces (AFT, CasADi) ------------------------------------------------------------------
@@ -277,7 +274,8 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
             self._structure = (sv, DynamicStiffness(self.model, dict(zip(self.model.structural_params, sv))))
         return self._structure[1]
 
-    def _params(self, x: np.ndarray, data) -> np.ndarray:
+    def params_at(self, x: np.ndarray, data=None) -> np.ndarray:
+        """The parameter vector of the point x (data: the continuation's parameter data, default the model's)."""
         n_p = len(self.model.param_names)
         pv = (self.model.param_vector() if data is None else np.asarray(data, float)[:n_p]).copy()
         if self.param is not None:
@@ -290,7 +288,7 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
         x = [U, omega, param] (J: None without ``jacobian``)."""
         nj, nx = self.n_joints, self.n_x
         omega = float(x[nx])
-        pv = self._params(x, data)
+        pv = self.params_at(x, data)
         S = self.structure_at(pv)
         F, dFc, dFw, dFp = (np.asarray(v, float) for v in self._force_function()(x[:nx], omega, pv))
         F, dFw = F.ravel(), dFw.ravel()
@@ -370,7 +368,7 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
         q_h = H_h^{-1} (f_ext,h - A f_h)."""
         nj, nx = self.n_joints, self.n_x
         omega = float(x[nx])
-        pv = self._params(x, None)
+        pv = self.params_at(x)
         S = self.structure_at(pv)
         F = np.asarray(self._force_function()(x[:nx], omega, pv)[0], float).ravel()
         rows = []

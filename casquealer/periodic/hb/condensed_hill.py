@@ -84,7 +84,7 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
     H = int(n_harmonics or max(E.harmonics))
     nj, n = E.n_joints, E.model.n
     omega = float(x[E.n_x])
-    pv = _params_of(E, x)
+    pv = E.params_at(x)
     S0 = E.structure_at(pv)
     kap, gam = _joint_derivatives(E, x, pv)
     N = E.n_time
@@ -102,13 +102,8 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
             Sm[a * nj:(a + 1) * nj, b * nj:(b + 1) * nj] = np.diag(kap_m[idx] + 1j * ll * omega * gam_m[idx])
             Gm[a * nj:(a + 1) * nj, b * nj:(b + 1) * nj] = np.diag(gam_m[idx])
     lus = {h: S0.factor(h, omega) for h in range(H + 1)}
-
-    def block_solve(kk: int, r: np.ndarray) -> np.ndarray:
-        if kk >= 0:
-            return lus[kk].solve(r)
-        return np.conj(lus[-kk].solve(np.conj(r)))
-
-    Zb = [block_solve(int(kk), S0.Ad) for kk in ks]         # H_k^{-1} A
+    Zpos = np.array([lus[h].solve(S0.Ad) for h in range(H + 1)])   # H_k^{-1} A, k = 0..H: (H+1, n, nj)
+    Zb = [np.conj(Zpos[-kk]) if kk < 0 else Zpos[kk] for kk in ks]  # H_{-k} = conj(H_k), A real
     W = np.zeros((nb * nj, nb * nj), complex)
     for a in range(nb):
         W[a * nj:(a + 1) * nj, a * nj:(a + 1) * nj] = S0.A.T @ Zb[a]
@@ -146,7 +141,6 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
         g = (Gm @ joint_values(V1)).reshape(nb, nj)[H:]
         return (Cc @ V1.T + Mc @ (V2 + shift * V1).T).T + g @ S0.Ad.T
 
-    Zpos = np.array(Zb[H:])                                 # H_k^{-1} A, k = 0..H: (H+1, n, nj)
     m = nb * n
 
     def op(w: np.ndarray) -> np.ndarray:
@@ -162,13 +156,6 @@ def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k
     lam = 1.0 / nu
     lam = lam[np.abs(lam.imag) <= 0.5 * omega * (1 + 1e-9)]
     return lam[np.argsort(np.abs(lam))]
-
-
-def _params_of(E, x: np.ndarray) -> np.ndarray:
-    pv = E.model.param_vector().copy()
-    if E.param is not None:
-        pv[E.model.param_index(E.param)] = x[-1]
-    return pv
 
 
 def condensed_point_floquet(E, x: np.ndarray) -> FloquetResult:

@@ -142,6 +142,23 @@ class _Layout:
         return self.n_dof * self.n_coef
 
 
+def positive_harmonics(harmonics: Sequence[int]) -> tuple[list[int], bool]:
+    """The sorted harmonics > 0 of ``harmonics`` and whether 0 was among them (a constant term asked for)."""
+    hs = sorted({int(h) for h in harmonics})
+    if not hs or hs[0] < 0:
+        raise ParameterError(f"harmonics must be non-negative integers, got {list(harmonics)}")
+    if not [h for h in hs if h > 0]:
+        raise ParameterError("harmonic balance needs at least one harmonic > 0")
+    return [h for h in hs if h > 0], hs[0] == 0
+
+
+def needs_constant(model, has0: bool, static_load: np.ndarray) -> bool:
+    """The default of the constant term: harmonic 0 asked for, a static load, or a joint that is not
+    odd (here: every non-polynomial joint) -- otherwise the orbit has odd harmonics only."""
+    odd = all(type(j).__name__ == "PolynomialJoint" for j in model.joints)
+    return has0 or bool(np.any(np.asarray(static_load) != 0)) or not odd
+
+
 def coefficient_row(kind: str, h: int, harmonics: Sequence[int], constant: bool) -> int:
     """Row of coefficient ``kind`` ('c': the constant, 'a': cos h theta, 'b': sin h theta) in the
     coefficient matrix of the basis [1 if ``constant``], cos h theta, sin h theta for h in ``harmonics``."""
@@ -227,13 +244,7 @@ class HBEquations(FrequencyTail, PeriodicEquations):
             raise CasquealerError("harmonic balance needs a MechanicalModel (second-order form with joints)")
         if forces not in ("aft", "describing"):
             raise ParameterError(f"forces must be 'aft' or 'describing', got {forces!r}")
-        hs = sorted({int(h) for h in harmonics})
-        if not hs or hs[0] < 0:
-            raise ParameterError(f"harmonics must be non-negative integers, got {list(harmonics)}")
-        has0 = hs[0] == 0
-        hs = [h for h in hs if h > 0]
-        if not hs:
-            raise ParameterError("harmonic balance needs at least one harmonic > 0")
+        hs, has0 = positive_harmonics(harmonics)
         if forces == "describing":
 
             if hs != [1] or has0 or constant:
@@ -243,9 +254,7 @@ class HBEquations(FrequencyTail, PeriodicEquations):
                 raise ParameterError(f"no closed-form describing function for {', '.join(bad)}; use forces='aft'")
             constant = False
         if constant is None:
-            fext = model.numeric_matrices()["f_ext"]
-            odd = all(type(j).__name__ == "PolynomialJoint" for j in model.joints)
-            constant = has0 or bool(np.any(fext != 0)) or not odd
+            constant = needs_constant(model, has0, model.numeric_matrices()["f_ext"])
         self.model = model
         self.harmonics = tuple(hs)
         self.constant = bool(constant)

@@ -60,6 +60,7 @@ from casquealer.periodic.hb.equations import (
     dft_matrices,
     fourier_basis,
     phase_normalised,
+    positive_harmonics,
 )
 from casquealer.periodic.hb.hill import hill_exponents_from_samples, hill_order, hill_sample_count
 from casquealer.periodic.hb.monodromy import orbit_jacobians
@@ -114,12 +115,7 @@ class FirstOrderHBEquations(FrequencyTail, PeriodicEquations):
         if constant is False:
             raise ParameterError("harmonic balance of a first-order system always keeps the constant term (the "
                                  "equilibrium and the mean of an orbit are in general not zero)")
-        hs = sorted({int(h) for h in harmonics})
-        if not hs or hs[0] < 0:
-            raise ParameterError(f"harmonics must be non-negative integers, got {list(harmonics)}")
-        hs = [h for h in hs if h > 0]
-        if not hs:
-            raise ParameterError("harmonic balance needs at least one harmonic > 0")
+        hs, _ = positive_harmonics(harmonics)
         if phase not in ("integral", "dof"):
             raise ParameterError(f"phase must be 'integral' or 'dof', got {phase!r}")
         self.model = model
