@@ -7,11 +7,13 @@ maximum resident set): build time (model + Hopf point by CEA + branch set-up), t
 a 30-step kx branch from the first Hopf point (no stability), and the CEA of the band 3..7 rad/s at
 kx = 20. Cells are run twice, interleaved (A B A B), and the median is kept; the load average is
 recorded. Exponents a of cost ~ n^a are least-squares slopes over n >= 1 000. The target run: n = 100 000,
-a 100-point HB {1} branch with stability (condensed Hill), wall time and peak memory.
+a 100-point HB {1} branch with stability (condensed Hill), wall time and peak memory (of the process and
+of its largest stability worker), three times with the default worker processes and twice serial,
+interleaved.
 
-    python benchmarks/bench_matrix_models.py [--quick] [--no-target]
+    python benchmarks/bench_matrix_models.py [--quick] [--no-target | --target-only]
 
-Writes ``out/bench_matrix_models/table.md`` and ``cost_vs_n.png``.
+Writes ``out/bench_matrix_models/table.md`` and ``cost_vs_n.png`` (``--target-only``: ``target.md``).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from pathlib import Path
 CHILD = r'''
 import json, resource, sys, time
 import casquealer as cq
-n, H, condense, steps, stability, tol = json.loads(sys.argv[1])
+n, H, condense, steps, stability, tol, workers = json.loads(sys.argv[1])
 t0 = time.perf_counter()
 model = cq.BrakeModel.embedded(n=n, coupling=1e4)
 t_model = time.perf_counter() - t0
@@ -37,22 +39,25 @@ t_cea = time.perf_counter() - t1
 hp = cq.cea_hopf_points(model, "kx", (7.5, 7.7), band=(3.0, 7.0), n=2)[0]
 out = {"n": n, "model": t_model, "cea": t_cea, "cea_modes": len(cea.modes)}
 if H:
-    opts = cq.ContinuationOptions(max_steps=steps, progress=False, stability=stability, newton_tol=tol)
+    opts = cq.ContinuationOptions(max_steps=steps, progress=False, stability=stability, newton_tol=tol,
+                                  stability_workers=workers)
     t2 = time.perf_counter()
     br = cq.continuation(model, "kx", start=hp, method=cq.HarmonicBalance(H, condense=condense), bounds=(3, 40),
                          options=opts)
     out.update(wall=time.perf_counter() - t2, points=len(br.param), build=br.meta["build_time"],
                per_point=br.meta["continuation_time"] / len(br.param), floquet=br.meta.get("floquet_time"),
-               stop=br.meta["stop_reason"], folds=[f.value for f in br.folds])
+               stop=br.meta["stop_reason"], folds=[f.value for f in br.folds],
+               stability_workers=br.meta.get("stability_workers"))
 out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+out["peak_worker_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 print(json.dumps(out))
 '''
 
 
-def child(n, H, condense, steps=30, stability=False, tol=1e-10, timeout=900):
+def child(n, H, condense, steps=30, stability=False, tol=1e-10, timeout=900, workers=None):
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     try:
-        r = subprocess.run([sys.executable, "-c", CHILD, json.dumps([n, H, condense, steps, stability, tol])],
+        r = subprocess.run([sys.executable, "-c", CHILD, json.dumps([n, H, condense, steps, stability, tol, workers])],
                            capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
         return {"n": n, "error": "timeout"}
@@ -75,8 +80,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-target", action="store_true")
+    ap.add_argument("--target-only", action="store_true", help="only the n = 100 000 target run")
     args = ap.parse_args()
-    ns = [10, 100, 1000, 10000] if args.quick else [10, 100, 1000, 10000, 100000]
+    ns = [] if args.target_only else [10, 100, 1000, 10000] if args.quick else [10, 100, 1000, 10000, 100000]
     out = Path("out/bench_matrix_models")
     out.mkdir(parents=True, exist_ok=True)
     load0 = os.getloadavg()
@@ -111,9 +117,26 @@ def main():
                          f"{slope([p[0] for p in pts], [p[2] for p in pts]):.2f}; memory: "
                          f"{slope([p[0] for p in pts], [p[3] for p in pts]):.2f}")
     if not args.no_target and not args.quick:
-        t = child(100000, [1], True, steps=100, stability=True, tol=1e-9, timeout=1800)
-        lines += ["", "target run, n = 100 000, HB {1} condensed, 100 steps with stability: " + json.dumps(t)]
-    (out / "table.md").write_text("\n".join(lines) + "\n")
+        lines += ["", "target run, n = 100 000, HB {1} condensed, 100 steps with stability (wall: the continuation "
+                      "call; the model and its Hopf point by CEA are built before it):"]
+        runs = {"default workers": [], "serial": []}
+        for _rep in range(3):  # interleaved: the default (worker processes for the stability), then serial
+            for label, workers in (("default workers", None), ("serial", 1)):
+                if label == "serial" and _rep == 2:
+                    continue
+                t = child(100000, [1], True, steps=100, stability=True, tol=1e-9, timeout=1800, workers=workers)
+                runs[label].append(t)
+                lines.append(f"- {label}: " + json.dumps(t))
+                print(lines[-1], flush=True)
+        for label, rs in runs.items():
+            ok = [r["wall"] for r in rs if "wall" in r]
+            if ok:
+                lines.append(f"- {label}: median wall {statistics.median(ok):.1f} s over {len(ok)} runs")
+        lines.append(f"- load average after the target runs: {os.getloadavg()[0]:.2f}")
+    (out / ("target.md" if args.target_only else "table.md")).write_text("\n".join(lines) + "\n")
+    if args.target_only:
+        print("\n".join(lines))
+        return
     print("\n".join(lines))
     import matplotlib
 

@@ -82,6 +82,10 @@ class ContinuationOptions:
         discretisation's, 1e-3 for HB and 1e-2 for collocation).
     stability : bool
         Floquet multipliers at every point of a periodic branch.
+    stability_workers : int or None
+        Processes that share the points' Floquet multipliers (:mod:`casquealer.core.process_map`):
+        None (default) the available cores, used only when the serial estimate exceeds 2 s (large
+        models; the paper's model stays serial); 1 serial. Results are identical either way.
     relative_step : float
         Periodic branches: an orbit larger than ``ds_max / relative_step`` (in the model's units)
         is measured relative to its size in the arclength norm, so that a step of ``ds_max``
@@ -113,6 +117,7 @@ class ContinuationOptions:
     amplitude_bound: float | None = None
     start_amplitude: float | None = None
     stability: bool = True
+    stability_workers: int | None = None
     relative_step: float = 0.05
     record: dict[str, Callable] = field(default_factory=dict)
 
@@ -144,7 +149,7 @@ class ContinuationOptions:
             positive(name, getattr(self, name), allow_none=True)
         for name in ("amplitude_bound", "start_amplitude"):
             positive(name, getattr(self, name), allow_none=True)
-        for name in ("max_steps", "newton_max_iter"):
+        for name in ("max_steps", "newton_max_iter", "stability_workers"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1):
                 raise ParameterError(f"options.{name} must be a whole number >= 1, got {value!r}")

@@ -21,7 +21,9 @@ Between two neighbouring points of the curve (:func:`detect_crossings`):
   vertex, or at its middle) and both halves examined;
 - counts differ by one *elementary crossing* (one real eigenvalue, one conjugate pair): a
   bifurcation of that kind, located on the arc by a safeguarded secant on its test function with
-  the counts as the bracket (so a test function that jumps between eigenvalues cannot mislead it);
+  the counts as the bracket (so a test function that jumps between eigenvalues cannot mislead it),
+  unless it is the crossing of a fold the engine located in that step (``Crossing.at_fold``: the
+  fold is that point already);
 - counts differ by a *merge* (two real eigenvalues meeting and leaving the real axis outside the
   stable region: the number outside does not change): nothing;
 - anything else (two crossings in one step): the step is split at its middle and both halves
@@ -192,6 +194,8 @@ class Crossing:
     residual: float = float("nan")
     message: str = ""
     evaluations: int = 0
+    #: the crossing of the fold the curve's engine located in this step (not located again: the fold is it)
+    at_fold: bool = False
 
 
 def _two_roots_inside(s3: Sequence[float], g3: Sequence[float], lo: float, hi: float) -> float | None:
@@ -345,7 +349,18 @@ def _examine(points, valid, a, b, tests, seg, max_splits, s_tol, max_evals, fold
         if tests.moved_too_far(pa.spectrum, pb.spectrum):
             return _split_at(local, seg, 0.5 * seg.length, tests, max_splits - 1, s_tol, max_evals, points, folds)
         return [], []
-    return [], [_locate(seg, 0.0, seg.length, pa, pb, kinds[0], tests, (-1, None), s_tol, max_evals)]
+    return [], [_fold_crossing(tests, kinds[0], local[0], local[1], folds, (-1, None))
+                or _locate(seg, 0.0, seg.length, pa, pb, kinds[0], tests, (-1, None), s_tol, max_evals)]
+
+
+def _fold_crossing(tests, kind, lo, hi, folds, between) -> Crossing | None:
+    """The crossing of ``tests.fold_kind`` between the local ends lo and hi (arc position, point) when
+    it is that of the one located fold between them (an odd number of folds: the parity rule has
+    been checked), else None."""
+    if kind != tests.fold_kind or sum(1 for f in folds if lo[0] <= f <= hi[0]) % 2 == 0:
+        return None
+    return Crossing(kind, _direction(tests, kind, lo[1], hi[1]), lo[1].x, None, between, False,
+                    message="the crossing of the fold located in this step", at_fold=True)
 
 
 def _split_at(local, seg, s_mid, tests, depth, s_tol, max_evals, points, folds=()):
@@ -392,7 +407,8 @@ def _split_at(local, seg, s_mid, tests, depth, s_tol, max_evals, points, folds=(
                                                              "failed: bracketed only"))
             continue
         for kind in kinds:
-            crossings.append(_locate(seg, lo[0], hi[0], lo[1], hi[1], kind, tests, between, s_tol, max_evals))
+            crossings.append(_fold_crossing(tests, kind, lo, hi, folds, between)
+                             or _locate(seg, lo[0], hi[0], lo[1], hi[1], kind, tests, between, s_tol, max_evals))
     return inserted_sorted, crossings
 
 

@@ -21,7 +21,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-__all__ = ["BandedLU", "SparseFactoriser", "BAND_STORAGE_FACTOR"]
+from casquealer.core.kernels import compile_kernel, compiled_kernels
+
+__all__ = ["BandedLU", "SuperLUFactor", "SparseFactoriser", "BAND_STORAGE_FACTOR"]
 
 #: the banded LU is used when (2 kl + ku + 1) n <= BAND_STORAGE_FACTOR * nnz
 BAND_STORAGE_FACTOR = 8
@@ -39,13 +41,82 @@ class BandedLU:
 
     def solve(self, B: np.ndarray, trans: str = "N") -> np.ndarray:
         """A^{-1} B (``trans="T"``: A^{-T} B) for B of shape (n,) or (n, k)."""
-        B = np.asarray(B)
-        if np.result_type(self.dtype, B.dtype) != self.dtype:  # a real factorisation, complex right-hand sides: both parts
-            return self.solve(B.real, trans) + 1j * self.solve(B.imag, trans)
-        x, info = self._gbtrs(self.lu, self.kl, self.ku, B[self.perm], self.piv, trans=0 if trans == "N" else 1)
+        return solve_split(self._solve_same_type, self.dtype, B, trans)
+
+    def _solve_same_type(self, B: np.ndarray, trans: str) -> np.ndarray:
+        if compiled_kernels():  # LAPACK's ?gbtrs calls BLAS per column: slow for narrow bands
+            X = B[self.perm].reshape(len(B), -1)
+            compile_kernel(band_lu_solve)(self.lu, self.kl, self.ku, self.piv, X, trans == "T")
+            x = X.reshape(B.shape)
+        else:
+            x, info = self._gbtrs(self.lu, self.kl, self.ku, B[self.perm], self.piv, trans=0 if trans == "N" else 1)
         out = np.empty_like(x)
         out[self.perm] = x
         return out
+
+
+def band_lu_solve(lu, kl, ku, piv, B, transpose):  # pragma: no cover - compiled by numba
+    """In place B <- A^{-1} B (or A^{-T} B) from ?gbtrf's band LU of A (rows: kl + ku superdiagonals
+    of U, its diagonal in row kl + ku, the multipliers of L below; piv the row interchanges, 0-based
+    as scipy returns them):
+    the loops of LAPACK's ?gbtrs (forward elimination with the interchanges, banded back
+    substitution), for B of shape (n, k)."""
+    n, k = B.shape
+    kd = kl + ku
+    for c in range(k):
+        if not transpose:
+            for j in range(n - 1):
+                p = piv[j]
+                if p != j:
+                    t = B[p, c]
+                    B[p, c] = B[j, c]
+                    B[j, c] = t
+                bj = B[j, c]
+                for i in range(1, min(kl, n - 1 - j) + 1):
+                    B[j + i, c] -= lu[kd + i, j] * bj
+            for j in range(n - 1, -1, -1):
+                bj = B[j, c] / lu[kd, j]
+                B[j, c] = bj
+                for i in range(max(0, j - kd), j):
+                    B[i, c] -= lu[kd + i - j, j] * bj
+        else:
+            for j in range(n):
+                t = B[j, c]
+                for i in range(max(0, j - kd), j):
+                    t -= lu[kd + i - j, j] * B[i, c]
+                B[j, c] = t / lu[kd, j]
+            for j in range(n - 2, -1, -1):
+                t = B[j, c]
+                for i in range(1, min(kl, n - 1 - j) + 1):
+                    t -= lu[kd + i, j] * B[j + i, c]
+                B[j, c] = t
+                p = piv[j]
+                if p != j:
+                    t = B[p, c]
+                    B[p, c] = B[j, c]
+                    B[j, c] = t
+
+
+class SuperLUFactor:
+    """:func:`scipy.sparse.linalg.splu`'s LU with the solves of :class:`BandedLU` (a real LU solves
+    complex right-hand sides too)."""
+
+    def __init__(self, A: sp.spmatrix):
+        self.lu = spla.splu(sp.csc_matrix(A))
+        self.dtype = self.lu.L.dtype
+
+    def solve(self, B: np.ndarray, trans: str = "N") -> np.ndarray:
+        """A^{-1} B (``trans="T"``: A^{-T} B) for B of shape (n,) or (n, k)."""
+        return solve_split(lambda X, t: self.lu.solve(X, trans=t), self.dtype, B, trans)
+
+
+def solve_split(solve, dtype: np.dtype, B: np.ndarray, trans: str) -> np.ndarray:
+    """``solve(B, trans)`` of a factorisation of type ``dtype``; a real factorisation with complex B
+    solves its real and imaginary parts."""
+    B = np.asarray(B)
+    if np.result_type(dtype, B.dtype) == dtype:
+        return solve(B.astype(dtype, copy=False), trans)
+    return solve(np.ascontiguousarray(B.real), trans) + 1j * solve(np.ascontiguousarray(B.imag), trans)
 
 
 class SparseFactoriser:
@@ -68,19 +139,19 @@ class SparseFactoriser:
         self.banded = (2 * self.kl + self.ku + 1) * self.n <= BAND_STORAGE_FACTOR * max(P.nnz, self.n)
         self._band_rows, self._band_cols = self.kl + self.ku + r - c, c
 
-    def factor(self, A: sp.spmatrix | np.ndarray) -> BandedLU | spla.SuperLU:
+    def factor(self, A: sp.spmatrix | np.ndarray) -> BandedLU | SuperLUFactor:
         """The LU of A, a sparse matrix whose entries lie on the pattern, or the data array of a
         matrix stored on the pattern itself (``csc_matrix((data, pattern.indices, pattern.indptr))``)."""
         if isinstance(A, np.ndarray):
             data = A
             if not self.banded:
                 P = self.pattern
-                return spla.splu(sp.csc_matrix((data, P.indices, P.indptr), shape=P.shape))
+                return SuperLUFactor(sp.csc_matrix((data, P.indices, P.indptr), shape=P.shape))
         else:
             if not self.banded:
-                return spla.splu(sp.csc_matrix(A))
+                return SuperLUFactor(A)
             data = self._on_pattern(A)
-        ab = np.zeros((2 * self.kl + self.ku + 1, self.n), dtype=np.result_type(data.dtype, np.float64))
+        ab = np.zeros((2 * self.kl + self.ku + 1, self.n), dtype=np.result_type(data.dtype, np.float64), order="F")
         ab[self._band_rows, self._band_cols] = data
         return BandedLU(ab, self.kl, self.ku, self.perm)
 

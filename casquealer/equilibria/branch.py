@@ -279,6 +279,11 @@ def _special_point(cr, base: System, param: str, special: list[SpecialPoint], tr
     Hopf system); None for the real crossing at a fold the engine located (the fold is annotated)."""
     lo, hi = cr.between
     x = np.asarray(cr.x, float)
+    folds = [f for f in special if f.kind == "fold" and lo <= f.index < hi]
+    if cr.kind == "real" and folds and (cr.located or cr.at_fold):
+        folds[0].info.update(eigenvalue_crossing="a real eigenvalue through 0",
+                             crossing="out" if cr.direction > 0 else "in")
+        return None
     if not cr.located:
         kind = "hopf" if cr.kind == "complex" else "branch_point"
         return SpecialPoint(kind, float(x[-1]), lo, x, {"note": cr.message}, located=False, between=(lo, hi),
@@ -286,10 +291,6 @@ def _special_point(cr, base: System, param: str, special: list[SpecialPoint], tr
     lam = np.asarray(cr.spectrum.payload, complex)
     info: dict = {"crossing": "out" if cr.direction > 0 else "in"}
     if cr.kind == "real":
-        folds = [f for f in special if f.kind == "fold" and lo <= f.index < hi]
-        if folds:
-            folds[0].info.update(eigenvalue_crossing="a real eigenvalue through 0", crossing=info["crossing"])
-            return None
         return SpecialPoint("branch_point", float(x[-1]), lo, x, dict(info, eigenvalue=cr.spectrum.tests["real"]),
                             between=(lo, hi), test_values=dict(cr.spectrum.tests), residual=cr.residual)
     m = base.with_params(**{param: float(x[-1])})

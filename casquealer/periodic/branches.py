@@ -32,6 +32,7 @@ from casquealer.continuation.options import BRANCH_DEFAULTS, ContinuationOptions
 from casquealer.continuation.results import SpecialPoint, join_runs
 from casquealer.continuation.spectral_events import ArcPoint, ArcSegment, Crossing, detect_crossings, index_after
 from casquealer.core.errors import CasquealerError, ConvergenceError, ParameterError, warn_user
+from casquealer.core.process_map import map_points
 from casquealer.core.system import System
 from casquealer.equilibria.complex_eigenvalues import band_around, cea_hopf_points, complex_eigenvalues, is_large
 from casquealer.equilibria.hopf_search import hopf_points
@@ -125,11 +126,15 @@ def continue_periodic(model: System, param: str, start: Any, method: Discretisat
         t1 = time.perf_counter()
         rescale = solution_scaled(weights, problem.orbit_size or len(weights) - 2, E.max_abs,
                                   eng.ds_max / eng.relative_step)
-        results = [None if (i == 0 and returned[0]) or (i == len(X) - 1 and returned[1]) else
-                   E.method.point_floquet(eq_list[i], x, d) for i, (x, d) in enumerate(zip(X, datas))]
+        def floquet_at(i):
+            returned_end = (i == 0 and returned[0]) or (i == len(X) - 1 and returned[1])
+            return None if returned_end else E.method.point_floquet(eq_list[i], X[i], datas[i])
+
+        results, pool_info = map_points(floquet_at, range(len(X)), opts.stability_workers)
         X, stats, datas, results, eq_list, special, crossings = resolve_crossings(
             E.method, X, stats, datas, results, eq_list, special, rescale, eng)
         smeta = E.method.stability_meta(E, results, time.perf_counter() - t1)
+        smeta["stability_workers"] = pool_info["workers"]
     lookup = equations_lookup(X, eq_list, runs, E)
     record, extra = E.describe_branch(None if all(e is E for e in eq_list) else eq_list)
     meta = {"options": record, "build_time": build_time, "continuation_time": elapsed, "x_layout": E.x_layout(),

@@ -63,7 +63,7 @@ class DynamicStiffness:
         base = _aligned_structure(model)
         self.pattern, self.A, self.n = base["pattern"], model.connections, model.n
         self.factoriser = base["factoriser"]
-        self.Ad = np.asarray(self.A.toarray(), complex)
+        self.Ad = np.asarray(self.A.toarray(), float)
         k, c, m = base["K"].copy(), base["C"].copy(), base["M"].copy()
         for p, v in values.items():
             step = float(v) - model.base_params[p]
@@ -81,7 +81,10 @@ class DynamicStiffness:
         return sp.csc_matrix((data, P.indices, P.indptr), shape=P.shape)
 
     def H_data(self, h: int, omega: float) -> np.ndarray:
-        """The entries of H_h(omega) = K + N - (h omega)^2 M + i h omega (D + G) on the pattern."""
+        """The entries of H_h(omega) = K + N - (h omega)^2 M + i h omega (D + G) on the pattern (real
+        for h = 0)."""
+        if h == 0:
+            return self.k
         hw = h * omega
         return (self.k - hw * hw * self.m) + 1j * hw * self.c
 
@@ -92,8 +95,9 @@ class DynamicStiffness:
         return self.matrix((d["K"] - hw * hw * d["M"]) + 1j * hw * d["C"])
 
     def factor(self, h: int, omega: float):
-        """The LU of H_h(omega); the last few are kept (a point's measures and stability reuse its own)."""
-        key = (int(h), float(omega))
+        """The LU of H_h(omega) (real for h = 0, whatever omega); the last few are kept (a point's measures
+        and stability reuse its own)."""
+        key = (int(h), float(omega) if h else 0.0)
         if key not in self._lus:
             try:
                 lu = self.factoriser.factor(self.H_data(h, omega))
@@ -318,7 +322,7 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
             res = u + R @ f
             fext = self.model.static_load if h == 0 else None
             if fext is not None and np.any(fext):
-                z0 = S.solve(h, omega, fext.astype(complex))
+                z0 = S.solve(h, omega, fext)
                 res = res - S.A.T @ z0
             if jacobian:
                 Y = S.factor(h, omega).solve(S.Ad, trans="T")
@@ -373,7 +377,7 @@ class CondensedHBEquations(FrequencyTail, PeriodicEquations):
         F = np.asarray(self._force_function()(x[:nx], omega, pv)[0], float).ravel()
         rows = []
         if self.constant:
-            rows.append(S.solve(0, omega, (self.model.static_load - S.A @ F[:nj]).astype(complex)))
+            rows.append(S.solve(0, omega, self.model.static_load - S.A @ F[:nj]))
         for h in self.harmonics:
             ja = self._rows(h)[0]
             f = F[ja * nj:(ja + 1) * nj] - 1j * F[(ja + 1) * nj:(ja + 2) * nj]

@@ -78,75 +78,104 @@ def _joint_derivatives(E, x: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, np
     return kap, gam
 
 
+class _HillData:
+    """What both eigen-solvers use at one orbit: the structure, the LUs of H_0..H_H, the Fourier
+    matrices S and Gamma of the joints' derivatives (nb nj square, blocks k, l = -H..H) and
+    Zpos = H_k^{-1} A for k = 0..H."""
+
+    def __init__(self, E, x: np.ndarray, H: int):
+        self.H, self.nj, self.n = H, E.n_joints, E.model.n
+        nj = self.nj
+        self.omega = omega = float(x[E.n_x])
+        pv = E.params_at(x)
+        self.S0 = S0 = E.structure_at(pv)
+        kap, gam = _joint_derivatives(E, x, pv)
+        N = E.n_time
+        ks = np.arange(-H, H + 1)
+        self.nb = nb = len(ks)
+        theta = 2 * np.pi * np.arange(N) / N
+        ms = np.arange(-2 * H, 2 * H + 1)
+        ex = np.exp(-1j * np.outer(ms, theta)) / N
+        kap_m, gam_m = ex @ kap, ex @ gam                       # (len(ms), nj)
+        self.Sm = Sm = np.zeros((nb * nj, nb * nj), complex)
+        self.Gm = Gm = np.zeros((nb * nj, nb * nj), complex)
+        for a, kk in enumerate(ks):
+            for b, ll in enumerate(ks):
+                idx = (kk - ll) + 2 * H
+                Sm[a * nj:(a + 1) * nj, b * nj:(b + 1) * nj] = np.diag(kap_m[idx] + 1j * ll * omega * gam_m[idx])
+                Gm[a * nj:(a + 1) * nj, b * nj:(b + 1) * nj] = np.diag(gam_m[idx])
+        self.lus = {h: S0.factor(h, omega) for h in range(H + 1)}
+        # H_k^{-1} A, k = 0..H: (H+1, n, nj); H_{-k} = conj(H_k), A real
+        self.Zpos = np.array([self.lus[h].solve(S0.Ad) for h in range(H + 1)], complex)
+
+
 def condensed_hill_exponents(E, x: np.ndarray, n_harmonics: int | None = None, k: int = N_EXPONENTS) -> np.ndarray:
     """The Floquet exponents nearest zero of the condensed-HB orbit x (module docstring), in the
     central strip, sorted by distance to zero (the first is the trivial one)."""
-    H = int(n_harmonics or max(E.harmonics))
-    nj, n = E.n_joints, E.model.n
-    omega = float(x[E.n_x])
-    pv = E.params_at(x)
-    S0 = E.structure_at(pv)
-    kap, gam = _joint_derivatives(E, x, pv)
-    N = E.n_time
+    return arnoldi_exponents(_HillData(E, x, int(n_harmonics or max(E.harmonics))), k)
+
+
+def arnoldi_exponents(d: _HillData, k: int = N_EXPONENTS) -> np.ndarray:
+    """The ``k`` Floquet exponents nearest zero (central strip) by shift-invert Arnoldi on the
+    companion form of the whole Hill problem (module docstring)."""
+    H, nj, n, nb, omega, S0 = d.H, d.nj, d.n, d.nb, d.omega, d.S0
+    lus, Zpos, Sm, Gm = d.lus, d.Zpos, d.Sm, d.Gm
     ks = np.arange(-H, H + 1)
-    nb = len(ks)
-    theta = 2 * np.pi * np.arange(N) / N
-    ms = np.arange(-2 * H, 2 * H + 1)
-    ex = np.exp(-1j * np.outer(ms, theta)) / N
-    kap_m, gam_m = ex @ kap, ex @ gam                       # (len(ms), nj)
-    Sm = np.zeros((nb * nj, nb * nj), complex)
-    Gm = np.zeros((nb * nj, nb * nj), complex)
-    for a, kk in enumerate(ks):
-        for b, ll in enumerate(ks):
-            idx = (kk - ll) + 2 * H
-            Sm[a * nj:(a + 1) * nj, b * nj:(b + 1) * nj] = np.diag(kap_m[idx] + 1j * ll * omega * gam_m[idx])
-            Gm[a * nj:(a + 1) * nj, b * nj:(b + 1) * nj] = np.diag(gam_m[idx])
-    lus = {h: S0.factor(h, omega) for h in range(H + 1)}
-    Zpos = np.array([lus[h].solve(S0.Ad) for h in range(H + 1)])   # H_k^{-1} A, k = 0..H: (H+1, n, nj)
-    Zb = [np.conj(Zpos[-kk]) if kk < 0 else Zpos[kk] for kk in ks]  # H_{-k} = conj(H_k), A real
+    Zb = [np.conj(Zpos[-kk]) if kk < 0 else Zpos[kk] for kk in ks]
     W = np.zeros((nb * nj, nb * nj), complex)
     for a in range(nb):
         W[a * nj:(a + 1) * nj, a * nj:(a + 1) * nj] = S0.A.T @ Zb[a]
     T = np.linalg.solve(np.eye(nb * nj) + Sm @ W, Sm)
-    # real coordinates of the conjugate-symmetric vectors (p_{-k} = conj(p_k)): p_0 real, Re and Im of
-    # p_1..p_H; the Hill operators commute with that symmetry, so Arnoldi runs on the real operator
-    # (the same eigenvalues) with H + 1 harmonic blocks instead of 2 H + 1
-    Mc, Cc = S0.M.astype(complex), S0.Cc.astype(complex)
-    hs = np.arange(H + 1)                                   # the blocks kept: k = 0..H (index H + k in ks)
-    shift = 2j * omega * hs[:, None]
+    # real coordinates of the conjugate-symmetric vectors (p_{-k} = conj(p_k)): the rows p_0, Re p_1,
+    # Im p_1, .., Re p_H, Im p_H of a (2H + 1, n) array; the Hill operators commute with that symmetry,
+    # so Arnoldi runs on the real operator (the same eigenvalues) with H + 1 harmonic blocks, not 2 H + 1
+    Cr, Mr = S0.Cc.tocsr(), S0.M.tocsr()                  # products with vectors (rows), not (n, k) blocks
+    Ar = S0.Ad
+    Z0 = Zpos[:, :, 0] if nj == 1 else None
+    two_h_omega = 2.0 * omega * np.arange(1, H + 1)[:, None]
 
-    def to_blocks(v: np.ndarray) -> np.ndarray:
-        """(2H+1) n real coordinates -> the blocks p_0..p_H, (H+1, n)."""
-        P = np.empty((H + 1, n), complex)
-        P[0] = v[:n]
-        half = v[n:].reshape(H, 2, n)
-        P[1:] = half[:, 0] + 1j * half[:, 1]
-        return P
+    def joint_values(X: np.ndarray) -> np.ndarray:
+        """(A^T p_k)_k for k = -H..H stacked, from the real coordinates X (2H + 1, n)."""
+        g = X @ Ar                                          # (2H + 1, nj)
+        pos = np.vstack([g[:1], g[1::2] + 1j * g[2::2]])    # k = 0..H
+        return np.concatenate([np.conj(pos[:0:-1]), pos]).ravel()
 
-    def to_real(P: np.ndarray) -> np.ndarray:
-        return np.concatenate([P[0].real, np.stack([P[1:].real, P[1:].imag], axis=1).ravel()])
+    def real_rows(G: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Complex blocks k = 0..H (H + 1, ...) -> the real coordinate rows (2H + 1, ...)."""
+        out = np.empty((2 * H + 1,) + G.shape[1:]) if out is None else out
+        out[0], out[1::2], out[2::2] = G[0].real, G[1:].real, G[1:].imag
+        return out
 
-    def joint_values(P: np.ndarray) -> np.ndarray:
-        """(A^T p_k)_k for k = -H..H stacked (p_{-k} = conj(p_k)), from the blocks 0..H."""
-        g = P @ S0.Ad
-        return np.concatenate([np.conj(g[:0:-1]), g]).ravel()
+    def Kh_inv(R: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Kh^{-1} on the real coordinates (2H + 1, n) of a conjugate-symmetric right-hand side."""
+        y = np.empty((H + 1, n), complex)
+        y[0] = lus[0].solve(R[0])
+        for h in range(1, H + 1):
+            y[h] = lus[h].solve(R[2 * h - 1] + 1j * R[2 * h])
+        corr = (T @ joint_values(real_rows(y))).reshape(nb, nj)[H:]
+        y -= Z0 * corr if Z0 is not None else np.einsum("hnj,hj->hn", Zpos, corr)
+        return real_rows(y, out)
 
-    def Kh_inv(R: np.ndarray) -> np.ndarray:
-        y = np.array([lus[h].solve(R[h]) for h in hs])
-        corr = (T @ joint_values(y)).reshape(nb, nj)[H:]
-        return y - np.einsum("hnj,hj->hn", Zpos, corr)
-
-    def Ch_plus_Mh(V1: np.ndarray, V2: np.ndarray) -> np.ndarray:
-        """Mh V2 + Ch V1 on the blocks k = 0..H."""
-        g = (Gm @ joint_values(V1)).reshape(nb, nj)[H:]
-        return (Cc @ V1.T + Mc @ (V2 + shift * V1).T).T + g @ S0.Ad.T
+    def Ch_plus_Mh(X1: np.ndarray, X2: np.ndarray) -> np.ndarray:
+        """Mh V2 + Ch V1 on the real coordinates: C p1_k + M (p2_k + 2 i k omega p1_k) + A (Gamma A^T p1)_k."""
+        Y = X2.copy()
+        Y[1::2] -= two_h_omega * X1[2::2]
+        Y[2::2] += two_h_omega * X1[1::2]
+        g = (Gm @ joint_values(X1)).reshape(nb, nj)[H:]
+        out = real_rows(g) @ Ar.T
+        for r in range(nb):
+            out[r] += Cr @ X1[r]
+            out[r] += Mr @ Y[r]
+        return out
 
     m = nb * n
 
     def op(w: np.ndarray) -> np.ndarray:
-        w1, w2 = w[:m], w[m:]
-        y1 = -Kh_inv(Ch_plus_Mh(to_blocks(w1), to_blocks(w2)))
-        return np.concatenate([to_real(y1), w1])
+        out = np.empty(2 * m)
+        Kh_inv(Ch_plus_Mh(w[:m].reshape(nb, n), w[m:].reshape(nb, n)), out[:m].reshape(nb, n))
+        out[:m] *= -1.0
+        out[m:] = w[:m]
+        return out
 
     L = spla.LinearOperator((2 * m, 2 * m), matvec=op, dtype=float)
     v0 = np.random.default_rng(2024).standard_normal(2 * m)

@@ -1,0 +1,44 @@
+"""Floquet multipliers of a branch's points in worker processes (core/process_map.py): the same
+results as the serial loop."""
+
+import sys
+
+import numpy as np
+import pytest
+
+import casquealer as cq
+from casquealer.core import process_map
+
+pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="worker processes are forked on Linux only")
+
+
+def test_map_points_keeps_the_order_and_uses_the_workers():
+    items = list(range(13))
+    out, info = process_map.map_points(lambda i: (i, i * i), items, workers=2, parallel_above=0.0)
+    assert out == [(i, i * i) for i in items]
+    assert info["workers"] == 2 and 1 <= info["serial"] < len(items)
+    # cheap items stay serial at the default threshold
+    out, info = process_map.map_points(lambda i: i + 1, items, workers=2)
+    assert out == [i + 1 for i in items] and info == {"workers": 1, "serial": len(items)}
+
+
+def test_branch_stability_in_workers_equals_the_serial_loop(monkeypatch):
+    model = cq.BrakeModel.embedded(n=200, coupling=1e4)
+    hp = cq.cea_hopf_points(model, "kx", (7.5, 7.7), band=(3.0, 7.0), n=2)[0]
+    runs = {}
+    for workers in (1, 2):
+        monkeypatch.setattr(process_map, "PARALLEL_ABOVE", 0.0)
+        opts = cq.ContinuationOptions(max_steps=12, progress=False, stability_workers=workers)
+        runs[workers] = cq.continuation(model, "kx", start=hp, method=cq.HarmonicBalance([1]), bounds=(3, 40),
+                                        options=opts)
+    serial, parallel = runs[1], runs[2]
+    assert serial.meta["stability_workers"] == 1 and parallel.meta["stability_workers"] == 2
+    assert np.array_equal(serial.param, parallel.param)
+    assert np.allclose(serial.multipliers, parallel.multipliers, rtol=0, atol=1e-12, equal_nan=True)
+    assert list(serial.stability) == list(parallel.stability)
+    assert [(s.kind, s.value) for s in serial.special_points] == [(s.kind, s.value) for s in parallel.special_points]
+
+
+def test_stability_workers_is_checked():
+    with pytest.raises(cq.ParameterError, match="stability_workers"):
+        cq.ContinuationOptions(stability_workers=0).resolved()
