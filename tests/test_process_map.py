@@ -39,6 +39,25 @@ def test_branch_stability_in_workers_equals_the_serial_loop(monkeypatch):
     assert [(s.kind, s.value) for s in serial.special_points] == [(s.kind, s.value) for s in parallel.special_points]
 
 
+def test_branch_stability_beside_the_continuation_equals_the_serial_loop(monkeypatch):
+    # the workers forked before the continuation get the points as they come (large models)
+    model = cq.BrakeModel.embedded(n=200, coupling=1e4)
+    hp = cq.cea_hopf_points(model, "kx", (7.5, 7.7), band=(3.0, 7.0), n=2)[0]
+    runs = {}
+    for workers in (1, 2):
+        monkeypatch.setattr(process_map, "BACKGROUND_ABOVE", 0.0)
+        opts = cq.ContinuationOptions(max_steps=12, progress=False, stability_workers=workers)
+        runs[workers] = cq.continuation(model, "kx", start=hp, method=cq.HarmonicBalance([1]), bounds=(3, 40),
+                                        options=opts)
+    serial, beside = runs[1], runs[2]
+    assert beside.meta["stability_workers"] == 2 and beside.meta["stability_beside_continuation"]
+    assert not serial.meta["stability_beside_continuation"]
+    assert beside.meta["stability_points_here"] <= 1 < len(beside.param)  # the workers did the others
+    assert np.array_equal(serial.param, beside.param)
+    assert np.allclose(serial.multipliers, beside.multipliers, rtol=0, atol=1e-12, equal_nan=True)
+    assert [(s.kind, s.value) for s in serial.special_points] == [(s.kind, s.value) for s in beside.special_points]
+
+
 def test_stability_workers_is_checked():
     with pytest.raises(cq.ParameterError, match="stability_workers"):
         cq.ContinuationOptions(stability_workers=0).resolved()

@@ -6,6 +6,9 @@ evaluation function as they are in memory (nothing is pickled but the item indic
 :func:`map_points` evaluates serially first and moves the remaining items to ``workers`` processes
 only when the serial estimate (time so far per item times the items left) exceeds ``parallel_above``
 seconds, so that cheap evaluations, which a process start would only slow down, stay serial.
+:class:`BackgroundMap` is the same while the caller goes on: items are submitted as they are made
+(the points of a branch while it is continued, so that the stability of large models runs beside
+the continuation on the other cores) and collected at the end.
 Where the ``fork`` start method does not exist (Windows) or is unsafe (macOS), the map is serial.
 The results are identical to the serial ones (the same function on the same data, in its own process).
 """
@@ -20,10 +23,12 @@ from typing import Any, Callable, Sequence
 
 from casquealer.core import interrupt
 
-__all__ = ["available_cores", "resolve_workers", "map_points", "PARALLEL_ABOVE"]
+__all__ = ["available_cores", "resolve_workers", "map_points", "BackgroundMap", "PARALLEL_ABOVE", "BACKGROUND_ABOVE"]
 
 #: serial estimate (seconds) above which :func:`map_points` uses worker processes
 PARALLEL_ABOVE = 2.0
+#: cost of one item (seconds) above which items are worth sending to a :class:`BackgroundMap` as they come
+BACKGROUND_ABOVE = 0.05
 
 _task: dict[str, Callable[[Any], Any] | None] = {"fn": None}
 
@@ -100,3 +105,41 @@ def map_points(fn: Callable[[Any], Any], items: Sequence, workers: int | None = 
     finally:
         _task["fn"] = None
     return results, {"workers": n_workers, "serial": serial}
+
+
+class BackgroundMap:
+    """fn(item) in ``workers`` processes forked now (they see the program's state as it is now),
+    for items submitted while the caller goes on; :meth:`result` waits for one, :meth:`close` ends
+    the workers (also as a context manager)."""
+
+    def __init__(self, fn: Callable[[Any], Any], workers: int):
+        _task["fn"] = fn
+        try:
+            self._pool = mp.get_context("fork").Pool(int(workers))
+        finally:
+            _task["fn"] = None
+        self._pending: dict = {}
+
+    def submit(self, key, item) -> None:
+        """Start fn(item), to be collected under ``key``."""
+        if key not in self._pending:
+            self._pending[key] = self._pool.apply_async(_run, (item,))
+
+    def __contains__(self, key) -> bool:
+        return key in self._pending
+
+    def result(self, key):
+        """fn(item) of the item submitted under ``key`` (waits for it)."""
+        interrupt.check()
+        return self._pending.pop(key).get()
+
+    def close(self) -> None:
+        self._pool.terminate()
+        self._pool.join()
+        self._pending.clear()
+
+    def __enter__(self) -> "BackgroundMap":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -32,7 +32,6 @@ from casquealer.continuation.options import BRANCH_DEFAULTS, ContinuationOptions
 from casquealer.continuation.results import SpecialPoint, join_runs
 from casquealer.continuation.spectral_events import ArcPoint, ArcSegment, Crossing, detect_crossings, index_after
 from casquealer.core.errors import CasquealerError, ConvergenceError, ParameterError, warn_user
-from casquealer.core.process_map import map_points
 from casquealer.core.system import System
 from casquealer.equilibria.complex_eigenvalues import band_around, cea_hopf_points, complex_eigenvalues, is_large
 from casquealer.equilibria.hopf_search import hopf_points
@@ -40,6 +39,7 @@ from casquealer.equilibria.linear import eigenvalues
 from casquealer.periodic.discretisation import Discretisation, PeriodicEquations, StartPlan
 from casquealer.periodic.measures import amplitude_info
 from casquealer.periodic.multiplier_events import CROSSING_KINDS, FloquetTests, floquet_spectrum
+from casquealer.periodic.point_floquet import BranchFloquet
 
 __all__ = ["continue_periodic", "check_bounds", "arclength_param_weight", "attach_stability", "on_equilibrium",
            "assemble_branch", "merge_runs"]
@@ -115,26 +115,31 @@ def continue_periodic(model: System, param: str, start: Any, method: Discretisat
     weights = E.weights(pw)
     label = opts.label if opts.label != "continuation" else f"{E.method.label()} in {param}"
     eng = opts.resolved(bounds=bounds, label=label)
-    t0 = time.perf_counter()
-    runs = _runs(plan, problem, eng, weights, pw, param)
-    elapsed = time.perf_counter() - t0
-    X, stats, datas, special, stop, closed = merge_runs(runs)
-    eq_list = point_equations(runs, X, E)
-    returned = returned_ends(runs)
+    floquet = BranchFloquet(E, x0, plan.data0, opts.stability_workers) if opts.stability else None
     results, crossings, smeta = None, [], {}
+    try:
+        t0 = time.perf_counter()
+        runs = _runs(plan, problem, eng, weights, pw, param, on_point=floquet.submit if floquet else None)
+        elapsed = time.perf_counter() - t0
+        X, stats, datas, special, stop, closed = merge_runs(runs)
+        eq_list = point_equations(runs, X, E)
+        returned = returned_ends(runs)
+        if floquet is not None:
+            t1 = time.perf_counter()
+            results, pool_info = floquet.results(
+                X, datas, eq_list, lambda i: (i == 0 and returned[0]) or (i == len(X) - 1 and returned[1]))
+    finally:
+        if floquet is not None:
+            floquet.close()
     if opts.stability:
-        t1 = time.perf_counter()
         rescale = solution_scaled(weights, problem.orbit_size or len(weights) - 2, E.max_abs,
                                   eng.ds_max / eng.relative_step)
-        def floquet_at(i):
-            returned_end = (i == 0 and returned[0]) or (i == len(X) - 1 and returned[1])
-            return None if returned_end else E.method.point_floquet(eq_list[i], X[i], datas[i])
-
-        results, pool_info = map_points(floquet_at, range(len(X)), opts.stability_workers)
         X, stats, datas, results, eq_list, special, crossings = resolve_crossings(
             E.method, X, stats, datas, results, eq_list, special, rescale, eng)
         smeta = E.method.stability_meta(E, results, time.perf_counter() - t1)
         smeta["stability_workers"] = pool_info["workers"]
+        smeta["stability_beside_continuation"] = pool_info.get("beside", False)
+        smeta["stability_points_here"] = pool_info["serial"]  # the points evaluated in this process
     lookup = equations_lookup(X, eq_list, runs, E)
     record, extra = E.describe_branch(None if all(e is E for e in eq_list) else eq_list)
     meta = {"options": record, "build_time": build_time, "continuation_time": elapsed, "x_layout": E.x_layout(),
@@ -193,7 +198,8 @@ def resolve_crossings(method: Discretisation, X, stats, datas, results, eq_list,
             crossings)
 
 
-def _runs(plan: StartPlan, problem, opt: ContinuationOptions, weights: np.ndarray, param_weight: float, param: str):
+def _runs(plan: StartPlan, problem, opt: ContinuationOptions, weights: np.ndarray, param_weight: float, param: str,
+          on_point: Callable[[PeriodicEquations, np.ndarray], None] | None = None):
     """The engine runs of a branch: one from a Hopf point (amplitude-fixed start, growing), or one
     or two from an orbit (``opt.direction``). Each run is continued in segments: a segment ends
     where the discretisation asks to be refined for the current orbit
@@ -204,7 +210,7 @@ def _runs(plan: StartPlan, problem, opt: ContinuationOptions, weights: np.ndarra
     directions = (+1,) if plan.from_hopf else ((+1, -1) if opt.direction == "both" else (opt.direction,))
     runs = []
     for d in directions:
-        run = _SegmentedRun(plan, opt, param_weight, param, reference)
+        run = _SegmentedRun(plan, opt, param_weight, param, reference, on_point)
         runs.append(run.go(d))
         if runs[-1].closed:
             break
@@ -214,8 +220,10 @@ def _runs(plan: StartPlan, problem, opt: ContinuationOptions, weights: np.ndarra
 class _SegmentedRun:
     """One direction of a periodic branch, in segments of one discretisation each (:func:`_runs`)."""
 
-    def __init__(self, plan: StartPlan, opt: ContinuationOptions, param_weight: float, param: str, reference: float):
+    def __init__(self, plan: StartPlan, opt: ContinuationOptions, param_weight: float, param: str, reference: float,
+                 on_point: Callable[[PeriodicEquations, np.ndarray], None] | None = None):
         self.plan, self.opt, self.pw, self.param, self.reference = plan, opt, param_weight, param, reference
+        self.on_point = on_point  # told of every point the engine goes on from (the stability beside the run)
         self.E0 = plan.equations
         self.monitors = []
         if plan.watch_equilibrium:
@@ -316,6 +324,8 @@ class _SegmentedRun:
                 return "closed"
             if adapt is not None and adapt(x, k):
                 return "rediscretise"
+            if self.on_point is not None:
+                self.on_point(E, x)
             return None
         return monitor
 
