@@ -18,7 +18,7 @@ configuration in turn: casquealer, AUTO, casquealer, AUTO, ...), medians over th
    equal points): these machines are shared and noisy, a ratio measured in one window is stable,
    absolute times are not.
 2. Harmonic balance against the number of harmonics: the odd sets {1}, {1, 3}, ..., {1, 3, ..., H}
-   for the odd H of ``--harmonics`` (default 1, 3, ..., 15), ``continue_hb`` at its defaults,
+   for the odd H of ``--harmonics`` (default 1, 3, ..., 15), ``HarmonicBalance`` at its defaults,
    stability included (monodromy along the HB orbit and Hill's method at every point), end-to-end
    wall per point after one untimed run, and the ratio to AUTO's collocation point at NTST 80
    (the NTST of the AUTO file; the nearest measured NTST if 80 is not in the sweep).
@@ -53,6 +53,9 @@ BOUNDS = (3.0, 40.0)
 NCOL = 4
 DS_MAX = 2.0  # casquealer's default and AUTO's DSMAX here
 AUTO_POINTS = auto07p.ONE_PASS_NMX_DSMAX_2
+#: AUTO-07p runs on one core: casquealer's Floquet multipliers too (its default may share long
+#: branches' points among worker processes, ContinuationOptions.stability_workers)
+SINGLE_CORE = 1
 
 
 def collocation_path() -> str:
@@ -85,7 +88,7 @@ class Casquealer:
             self.collocation(ntst, k, stability, timed=False)
             self.warm.add(key)
         opts = cq.ContinuationOptions(ds_max=DS_MAX * k, relative_step=0.05 * k, stability=stability,
-                                      progress=False)
+                                      progress=False, stability_workers=SINGLE_CORE)
         load = _load()
         t0 = time.perf_counter()
         br = cq.continuation(self.model, "kx", start=self.hopf, method=cq.Collocation(ntst=ntst, ncol=NCOL),
@@ -103,8 +106,9 @@ class Casquealer:
     def _hb(self, harmonics):
         load = _load()
         t0 = time.perf_counter()
-        br = self.cq.continue_hb(self.model, "kx", self.hopf, harmonics=list(harmonics), bounds=BOUNDS,
-                                 progress=False, stability=True)
+        opts = self.cq.ContinuationOptions(progress=False, stability=True, stability_workers=SINGLE_CORE)
+        br = self.cq.continuation(self.model, "kx", start=self.hopf, method=self.cq.HarmonicBalance(list(harmonics)),
+                                  bounds=BOUNDS, options=opts)
         wall = time.perf_counter() - t0
         return self._row(br, wall, load, harmonics=list(harmonics))
 

@@ -83,9 +83,10 @@ class ContinuationOptions:
     stability : bool
         Floquet multipliers at every point of a periodic branch.
     stability_workers : int or None
-        Processes that share the points' Floquet multipliers (:mod:`casquealer.core.process_map`):
+        Processes that share the points' Floquet multipliers (:mod:`casquealer.periodic.point_floquet`):
         None (default) the available cores, used only when the serial estimate exceeds 2 s (large
-        models; the paper's model stays serial); 1 serial. Results are identical either way.
+        models; the paper's model stays serial), beside the continuation when one point costs more
+        than 50 ms; 1 serial. Results are identical either way.
     relative_step : float
         Periodic branches: an orbit larger than ``ds_max / relative_step`` (in the model's units)
         is measured relative to its size in the arclength norm, so that a step of ``ds_max``

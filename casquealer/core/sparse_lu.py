@@ -55,12 +55,12 @@ class BandedLU:
         return out
 
 
-def band_lu_solve(lu, kl, ku, piv, B, transpose):  # pragma: no cover - compiled by numba
-    """In place B <- A^{-1} B (or A^{-T} B) from ?gbtrf's band LU of A (rows: kl + ku superdiagonals
-    of U, its diagonal in row kl + ku, the multipliers of L below; piv the row interchanges, 0-based
-    as scipy returns them):
-    the loops of LAPACK's ?gbtrs (forward elimination with the interchanges, banded back
-    substitution), for B of shape (n, k)."""
+def band_lu_solve(lu, kl, ku, piv, B, transpose):
+    """In place B <- A^{-1} B (or A^{-T} B, transposed, not conjugated) from ?gbtrf's band LU of A
+    (rows: kl + ku superdiagonals of U, its diagonal in row kl + ku, the multipliers of L below; piv
+    the row interchanges, 0-based as scipy returns them), for B of shape (n, k): the loops of
+    LAPACK's ?gbtrs (forward elimination with the interchanges, banded back substitution), compiled
+    by :func:`~casquealer.core.kernels.compile_kernel`."""
     n, k = B.shape
     kd = kl + ku
     for c in range(k):

@@ -16,7 +16,8 @@ A worker evaluates ``E.method.point_floquet(E, x, data)`` with the equations ``E
 start (points on other discretisations, e.g. a re-adapted collocation mesh, are evaluated after the
 continuation in this process), and with the data the engine stores for x (``E.update_data(x)``):
 a result whose data differ from the stored ones is evaluated again here, so the results are those of
-the serial loop.
+the serial loop. With the workers beside the continuation, the branch's ``continuation_time`` includes
+their competition for the cores and ``floquet_time`` counts what is left after it.
 """
 
 from __future__ import annotations
