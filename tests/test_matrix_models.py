@@ -205,6 +205,22 @@ def test_condensed_hill_exponents_match_the_monodromy_of_the_full_model():
     assert abs(dominant) > 1 and np.min(np.abs(mu_hill[1:] - dominant)) < 1e-6
 
 
+def test_whole_branch_of_a_model_above_the_symbolic_limit():
+    # n = 300 > MatrixModel.symbolic_limit: the step guard that asks for a Hopf point where the orbit
+    # passes through zero amplitude uses the CEA (the dense Hopf search needs the symbolic model and
+    # stopped this branch before session 6); the branch runs over both folds back to the equilibrium
+    model = cq.BrakeModel.embedded(n=300, coupling=1e4)
+    hp = cq.cea_hopf_points(model, "kx", (7.5, 7.7), band=(3.0, 7.0), n=2)[0]
+    br = cq.continuation(model, "kx", start=hp, method=cq.HarmonicBalance([1]), bounds=(3, 40),
+                         options=cq.ContinuationOptions(max_steps=400, progress=False, stability=False))
+    assert br.meta["stop_reason"].startswith("monitor: returned to the equilibrium")
+    # the standalone module's folds (AUTO-07p: 7.0021587107, 32.996565024) to O(1 / coupling)
+    assert [round(f.value, 4) for f in br.folds] == [7.0021, 32.9966]
+    assert abs(br.folds[0].value - 7.0021587107) < 1e-4 and abs(br.folds[1].value - 32.996565024) < 1e-4
+    standalone = cq.hopf_points(cq.BrakeModel.paper("polynomial"), "kx", (3.0, 40.0))
+    assert br.special_points[-1].kind == "hopf" and abs(br.special_points[-1].value - standalone[1].value) < 1e-2
+
+
 def test_cea_command_line(tmp_path, capsys):
     from casquealer.cli import main
 

@@ -309,8 +309,8 @@ class _SegmentedRun:
                 return False
             return True
 
-        accepts = [a for a in (admissible, (mirror_guard(base, param, E.deviation, E.deviation_weights(),
-                                                         E.equilibrium_of) if self.plan.watch_equilibrium else None),
+        accepts = [a for a in (admissible, (mirror_guard(base, param, E.deviation, E.deviation_weights(), E.equilibrium_of,
+                                                         E.omega) if self.plan.watch_equilibrium else None),
                                self.plan.accept) if a is not None]
         return lambda xk, xn: all(a(xk, xn) for a in accepts)
 
@@ -351,10 +351,11 @@ class _SegmentedRun:
         return closure
 
 
-def mirror_guard(base: System, param: str, deviation, weights, equilibrium_of):
+def mirror_guard(base: System, param: str, deviation, weights, equilibrium_of, omega):
     """Step acceptance: a step whose orbit turns against the previous one (its deviation from the
     equilibrium anti-aligned) went through zero amplitude; that is genuine only across a Hopf
-    point of the equilibrium (``equilibrium_of(x)``: the equilibrium the orbit x surrounds).
+    point of the equilibrium (``equilibrium_of(x)``: the equilibrium the orbit x surrounds; a large
+    matrix model's Hopf points by CEA in the band around the orbit's frequency ``omega(x)``).
     Without one in the step's bracket it is a jump onto the half-period-shifted copy of the
     branch, and the step is refused."""
 
@@ -364,6 +365,8 @@ def mirror_guard(base: System, param: str, deviation, weights, equilibrium_of):
         lo, hi = sorted((float(xk[-1]), float(xn[-1])))
         pad = 1e-6 * max(1.0, abs(hi)) + (hi - lo)
         try:
+            if is_large(base):
+                return bool(cea_hopf_points(base, param, (lo - pad, hi + pad), band_around(float(omega(xk))), n=3))
             y0 = equilibrium_of(xk, lo - pad)
             return bool(hopf_points(base, param, (lo - pad, hi + pad), n=21, y0=y0 if np.any(y0) else None))
         except (ConvergenceError, ParameterError):  # no equilibrium near the orbit (or the bracket leaves
