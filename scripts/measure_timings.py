@@ -27,8 +27,11 @@ def timed(cmd: list[str], cwd: Path) -> tuple[float, tuple[float, float]]:
     """(wall time, 1-minute load average before and after) of a command, which must succeed."""
     before = os.getloadavg()[0]
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=dict(os.environ, MPLBACKEND="Agg"))
+    done = subprocess.run(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env=dict(os.environ, MPLBACKEND="Agg"))
+    if done.returncode:  # show why before giving up: the end of its output
+        sys.stderr.write("\n".join(done.stdout.splitlines()[-60:]) + "\n")
+        raise subprocess.CalledProcessError(done.returncode, cmd)
     return time.perf_counter() - t0, (before, os.getloadavg()[0])
 
 
