@@ -42,19 +42,19 @@ def available_cores() -> int:
 
 
 def resolve_workers(workers: int | None) -> int:
-    """The number of processes: ``workers``, or (None) the available cores where forking is safe and
-    this process is not itself a parallel worker (a daemonic process may not fork children, and a
-    Dask worker's cores are its scheduler's), else 1."""
+    """The number of processes: 1 in a daemonic process (it may not fork children), else ``workers``,
+    or (None) the available cores where forking is safe and this process is not a Dask worker (whose
+    cores are its scheduler's), else 1."""
+    if mp.current_process().daemon:
+        return 1
     if workers is not None:
         return int(workers)
-    if sys.platform != "linux" or "fork" not in mp.get_all_start_methods() or _inside_worker():
+    if sys.platform != "linux" or "fork" not in mp.get_all_start_methods() or _inside_dask_worker():
         return 1
     return available_cores()
 
 
-def _inside_worker() -> bool:
-    if mp.current_process().daemon:
-        return True
+def _inside_dask_worker() -> bool:
     distributed = sys.modules.get("distributed")
     if distributed is None:
         return False
@@ -84,7 +84,7 @@ def map_points(fn: Callable[[Any], Any], items: Sequence, workers: int | None = 
     info : dict
         ``workers`` (processes used for the rest, 1: all serial) and ``serial`` (items evaluated here).
     """
-    n_workers = 1 if mp.current_process().daemon else resolve_workers(workers)  # daemons cannot fork children
+    n_workers = resolve_workers(workers)
     above = PARALLEL_ABOVE if parallel_above is None else float(parallel_above)
     results: list = []
     t0 = time.perf_counter()
@@ -110,7 +110,7 @@ def map_points(fn: Callable[[Any], Any], items: Sequence, workers: int | None = 
 class BackgroundMap:
     """fn(item) in ``workers`` processes forked now (they see the program's state as it is now),
     for items submitted while the caller goes on; :meth:`result` waits for one, :meth:`close` ends
-    the workers (also as a context manager)."""
+    the workers."""
 
     def __init__(self, fn: Callable[[Any], Any], workers: int):
         _task["fn"] = fn
@@ -137,9 +137,3 @@ class BackgroundMap:
         self._pool.terminate()
         self._pool.join()
         self._pending.clear()
-
-    def __enter__(self) -> "BackgroundMap":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

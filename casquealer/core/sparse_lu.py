@@ -38,15 +38,17 @@ class BandedLU:
         if info > 0:
             raise RuntimeError(f"Factor is exactly singular (pivot {int(info)})")
         self.kl, self.ku, self.perm, self.dtype = kl, ku, perm, ab.dtype
+        # LAPACK's ?gbtrs calls BLAS per column, slow for narrow bands: the compiled loops where numba runs
+        self._band_solve = compile_kernel(band_lu_solve) if compiled_kernels() else None
 
     def solve(self, B: np.ndarray, trans: str = "N") -> np.ndarray:
         """A^{-1} B (``trans="T"``: A^{-T} B) for B of shape (n,) or (n, k)."""
         return solve_split(self._solve_same_type, self.dtype, B, trans)
 
     def _solve_same_type(self, B: np.ndarray, trans: str) -> np.ndarray:
-        if compiled_kernels():  # LAPACK's ?gbtrs calls BLAS per column: slow for narrow bands
+        if self._band_solve is not None:
             X = B[self.perm].reshape(len(B), -1)
-            compile_kernel(band_lu_solve)(self.lu, self.kl, self.ku, self.piv, X, trans == "T")
+            self._band_solve(self.lu, self.kl, self.ku, self.piv, X, trans == "T")
             x = X.reshape(B.shape)
         else:
             x, info = self._gbtrs(self.lu, self.kl, self.ku, B[self.perm], self.piv, trans=0 if trans == "N" else 1)

@@ -131,7 +131,7 @@ def continue_periodic(model: System, param: str, start: Any, method: Discretisat
     finally:
         if floquet is not None:
             floquet.close()
-    if opts.stability:
+    if floquet is not None:
         rescale = solution_scaled(weights, problem.orbit_size or len(weights) - 2, E.max_abs,
                                   eng.ds_max / eng.relative_step)
         X, stats, datas, results, eq_list, special, crossings = resolve_crossings(

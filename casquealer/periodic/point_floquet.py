@@ -22,7 +22,6 @@ their competition for the cores and ``floquet_time`` counts what is left after i
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 from typing import Any, Callable, Sequence
 
@@ -58,7 +57,7 @@ class BranchFloquet:
 
     def __init__(self, E0, x0: np.ndarray, data0: Any, workers: int | None):
         self.E0 = E0
-        self.workers = 1 if mp.current_process().daemon else resolve_workers(workers)
+        self.workers = resolve_workers(workers)
         self.background: BackgroundMap | None = None
         self.known: dict = {}
         if self.workers < 2:

@@ -91,7 +91,7 @@ class _HillData:
         self.S0 = S0 = E.structure_at(pv)
         kap, gam = _joint_derivatives(E, x, pv)
         N = E.n_time
-        ks = np.arange(-H, H + 1)
+        self.ks = ks = np.arange(-H, H + 1)
         self.nb = nb = len(ks)
         theta = 2 * np.pi * np.arange(N) / N
         ms = np.arange(-2 * H, 2 * H + 1)
@@ -119,8 +119,7 @@ def arnoldi_exponents(d: _HillData, k: int = N_EXPONENTS) -> np.ndarray:
     """The ``k`` Floquet exponents nearest zero (central strip) by shift-invert Arnoldi on the
     companion form of the whole Hill problem (module docstring)."""
     H, nj, n, nb, omega, S0 = d.H, d.nj, d.n, d.nb, d.omega, d.S0
-    lus, Zpos, Sm, Gm = d.lus, d.Zpos, d.Sm, d.Gm
-    ks = np.arange(-H, H + 1)
+    lus, Zpos, Sm, Gm, ks = d.lus, d.Zpos, d.Sm, d.Gm, d.ks
     Zb = [np.conj(Zpos[-kk]) if kk < 0 else Zpos[kk] for kk in ks]
     W = np.zeros((nb * nj, nb * nj), complex)
     for a in range(nb):
@@ -131,7 +130,6 @@ def arnoldi_exponents(d: _HillData, k: int = N_EXPONENTS) -> np.ndarray:
     # so Arnoldi runs on the real operator (the same eigenvalues) with H + 1 harmonic blocks, not 2 H + 1
     Cr, Mr = S0.Cc.tocsr(), S0.M.tocsr()                  # products with vectors (rows), not (n, k) blocks
     Ar = S0.Ad
-    Z0 = Zpos[:, :, 0] if nj == 1 else None
     two_h_omega = 2.0 * omega * np.arange(1, H + 1)[:, None]
 
     def joint_values(X: np.ndarray) -> np.ndarray:
@@ -153,7 +151,7 @@ def arnoldi_exponents(d: _HillData, k: int = N_EXPONENTS) -> np.ndarray:
         for h in range(1, H + 1):
             y[h] = lus[h].solve(R[2 * h - 1] + 1j * R[2 * h])
         corr = (T @ joint_values(real_rows(y))).reshape(nb, nj)[H:]
-        y -= Z0 * corr if Z0 is not None else np.einsum("hnj,hj->hn", Zpos, corr)
+        y -= (Zpos @ corr[:, :, None])[:, :, 0]
         return real_rows(y, out)
 
     def Ch_plus_Mh(X1: np.ndarray, X2: np.ndarray) -> np.ndarray:
