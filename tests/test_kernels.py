@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from literature_systems import lorenz
 
 import casquealer as cq
 from casquealer.core.errors import ParameterError
@@ -34,6 +35,27 @@ def test_condensed_solve_and_determinant_against_sparse_lu(monkeypatch, ntst):
     assert cs.compiled and kernel_path().startswith("compiled")
     _, J = prob.evaluate(x, d)
     rng = np.random.default_rng(1)
+    for _ in range(3):
+        row, rhs = rng.standard_normal(J.shape[1]), rng.standard_normal(J.shape[1])
+        ref = spla.spsolve(sp.csc_matrix(append_row(J, row)), rhs)
+        out = cs.solve(J.data, rhs, row)
+        assert cs.last_monodromy is not None  # the compiled recursion ran, no fallback
+        assert np.max(np.abs(out - ref)) <= 1e-10 * np.max(np.abs(ref))
+        assert cs.determinant_sign(J.data, row) == determinant_sign(append_row(J, row))
+
+
+def test_condensed_solve_without_kinematic_states(monkeypatch):
+    """Lorenz: every state's right-hand side depends on the state itself, so there is no kinematic
+    elimination and the compiled kernel factorises the whole inner block of each interval."""
+    monkeypatch.setenv("CASQUEALER_KERNELS", "compiled")
+    E = CollocationEquations(lorenz(), 9, 4, param="r")
+    prob = E.problem()
+    cs = prob.condensed
+    assert cs.compiled and cs._kernel_kinematic[0].shape == (0, 0)
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal(cs.ncol)
+    x[E.n_y], x[-1] = 0.1, 28.0  # a short period (bounded transfer products) and r
+    _, J = prob.evaluate(x, E.update_data(x))
     for _ in range(3):
         row, rhs = rng.standard_normal(J.shape[1]), rng.standard_normal(J.shape[1])
         ref = spla.spsolve(sp.csc_matrix(append_row(J, row)), rhs)

@@ -23,67 +23,63 @@ import numpy as np
 from casquealer.core.kernels import compile_kernel
 
 
-def lu_solve_inplace(A: np.ndarray, B: np.ndarray) -> float:
-    """Solve A X = B in place (A overwritten by its LU factors, B by X), Gaussian elimination with
-    partial pivoting. Returns the sign of det(A), 0.0 at a zero or non-finite pivot."""
-    p = A.shape[0]
-    r = B.shape[1]
+def lu_solve_augmented(M: np.ndarray, p: int) -> float:
+    """Solve A X = B in place for the augmented rows M = [A | B] (p x (p + r)): Gaussian
+    elimination with partial pivoting, each row update one contiguous loop over the columns of A
+    and B, then back substitution; M[:, p:] holds X afterwards (the multipliers of L are not
+    kept). Returns the sign of det(A), 0.0 at a zero or non-finite pivot."""
+    w = M.shape[1]
     sign = 1.0
     for c in range(p):
-        piv, best = c, abs(A[c, c])
+        piv, best = c, abs(M[c, c])
         for i in range(c + 1, p):
-            v = abs(A[i, c])
+            v = abs(M[i, c])
             if v > best:
                 piv, best = i, v
         if not (best > 0.0) or not np.isfinite(best):
             return 0.0
-        if A[piv, c] < 0.0:
+        if M[piv, c] < 0.0:
             sign = -sign
         if piv != c:
             sign = -sign
-            for j in range(p):
-                A[c, j], A[piv, j] = A[piv, j], A[c, j]
-            for j in range(r):
-                B[c, j], B[piv, j] = B[piv, j], B[c, j]
-        inv = 1.0 / A[c, c]
+            for j in range(c, w):
+                M[c, j], M[piv, j] = M[piv, j], M[c, j]
+        inv = 1.0 / M[c, c]
         for i in range(c + 1, p):
-            f = A[i, c] * inv
+            f = M[i, c] * inv
             if f != 0.0:
-                A[i, c] = f
-                for j in range(c + 1, p):
-                    A[i, j] -= f * A[c, j]
-                for j in range(r):
-                    B[i, j] -= f * B[c, j]
-            else:
-                A[i, c] = 0.0
+                for j in range(c + 1, w):
+                    M[i, j] -= f * M[c, j]
     for c in range(p - 1, -1, -1):
         for i in range(c + 1, p):
-            a = A[c, i]
+            a = M[c, i]
             if a != 0.0:
-                for j in range(r):
-                    B[c, j] -= a * B[i, j]
-        inv = 1.0 / A[c, c]
-        for j in range(r):
-            B[c, j] *= inv
+                for j in range(p, w):
+                    M[c, j] -= a * M[i, j]
+        inv = 1.0 / M[c, c]
+        for j in range(p, w):
+            M[c, j] *= inv
     return sign
 
 
-def inner_solve(aug_i, Ekk, X_i, A, P) -> float:
-    """X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i] of one interval. With the kinematic elimination
-    (``Ekk`` the constant inverse of the K block, mK x mK; 0 x 0 without): P = Ekk [Akr | Z_K], the
-    Schur complement Arr - Ark P_r by LU, then X_K = P_z - P_r X_R; products skip zero entries
-    (Ekk is a Kronecker product with the identity, Ark block diagonal over the points). Returns
-    the sign of det(Ac_i) (times that of det(Ckk) with the elimination), 0.0 at a singular block."""
+def inner_solve(aug_i, Ekk, X_i, P, SA) -> float:
+    """X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i] of one interval; ``aug_i`` = [Ac_i | Bc_i | Zc_i | -rc_i]
+    (mn x (mn + c1)) is overwritten. With the kinematic elimination (``Ekk`` the constant inverse
+    of the K block, mK x mK; 0 x 0 without): P = Ekk [Akr | Z_K], the Schur complement and its
+    right-hand sides SA = [Arr | Z_R] - Ark P by LU, then X_K = P_z - P_r X_R; products skip zero
+    entries (Ekk is a Kronecker product with the identity, Ark block diagonal over the points).
+    The work arrays P and SA are contiguous, so that the compiled loops index them without
+    strides. Returns the sign of det(Ac_i) (times that of det(Ckk) with the elimination), 0.0 at a
+    singular block."""
     mn = aug_i.shape[0]
     c1 = X_i.shape[1]
     mK = Ekk.shape[0]
     if mK == 0:
+        sign = lu_solve_augmented(aug_i, mn)
         for r in range(mn):
-            for c in range(mn):
-                A[r, c] = aug_i[r, c]
             for c in range(c1):
                 X_i[r, c] = aug_i[r, mn + c]
-        return lu_solve_inplace(A, X_i)
+        return sign
     mR = mn - mK
     w = mR + c1  # columns of [Akr | Z_K]: inner R values, then the right-hand columns
     for r in range(mK):
@@ -94,23 +90,20 @@ def inner_solve(aug_i, Ekk, X_i, A, P) -> float:
             if e != 0.0:
                 for c in range(w):
                     P[r, c] += e * aug_i[q, mK + c]
-    S = A[:mR, :mR]
-    XR = X_i[mK:, :]
     for r in range(mR):
-        for c in range(mR):
-            S[r, c] = aug_i[mK + r, mK + c]
-        for c in range(c1):
-            XR[r, c] = aug_i[mK + r, mn + c]
+        for c in range(w):
+            SA[r, c] = aug_i[mK + r, mK + c]
         for q in range(mK):
             a = aug_i[mK + r, q]
             if a != 0.0:
-                for c in range(mR):
-                    S[r, c] -= a * P[q, c]
-                for c in range(c1):
-                    XR[r, c] -= a * P[q, mR + c]
-    sign = lu_solve_inplace(S, XR)
+                for c in range(w):
+                    SA[r, c] -= a * P[q, c]
+    sign = lu_solve_augmented(SA, mR)
     if sign == 0.0:
         return 0.0
+    for r in range(mR):
+        for c in range(c1):
+            X_i[mK + r, c] = SA[r, mR + c]
     for r in range(mK):
         for c in range(c1):
             X_i[r, c] = P[r, mR + c]
@@ -118,7 +111,7 @@ def inner_solve(aug_i, Ekk, X_i, A, P) -> float:
             a = P[r, q]
             if a != 0.0:
                 for c in range(c1):
-                    X_i[r, c] -= a * XR[q, c]
+                    X_i[r, c] -= a * SA[q, mR + c]
     return sign
 
 
@@ -138,9 +131,10 @@ def reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, au
     W = mn + c1
     A = np.zeros((mn, W))
     K = np.zeros((n + k, W + n))
-    Ak = np.empty((mn, mn))
     mK = Ckk.shape[0]
     P = np.empty((mK, mn - mK + c1))
+    SA = np.empty((mn - mK, mn - mK + c1))
+    no_kin = np.zeros((0, 0))
     rows = CE.shape[1]
     sign = 1.0
     for i in range(N):
@@ -171,7 +165,7 @@ def reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, au
             for c in range(mK):
                 if A[r, c] != Ckk[r, c]:
                     kin = False
-        si = inner_solve(A, Ekk if kin else Ekk[:0, :0], X[i], Ak, P)
+        si = inner_solve(A, Ekk if kin else no_kin, X[i], P, SA)
         if si == 0.0:
             return 0.0
         sign *= si * (ckk_sign if kin else 1.0)
@@ -251,13 +245,12 @@ def condensed_solve(nz, rhs, extra, aug_src, aug_loc, aug_ptr, kb_src, kb_loc, k
                     if a > growth:
                         growth = a
     # 4. periodicity and bordering rows, (n + k) dense
-    Ms = np.zeros((n + k, n + k))
-    b = np.zeros((n + k, 1))
+    Ms = np.zeros((n + k, n + k + 1))  # [matrix | right-hand side]
     for r in range(n):
         for c in range(n + k):
             Ms[r, c] = H[N, r, c]
         Ms[r, r] -= 1.0
-        b[r, 0] = -H[N, r, n + k]
+        Ms[r, n + k] = -H[N, r, n + k]
     for e in range(k):
         for c in range(n + k + 1):
             s = 0.0
@@ -267,30 +260,27 @@ def condensed_solve(nz, rhs, extra, aug_src, aug_loc, aug_ptr, kb_src, kb_loc, k
             if c >= n:  # the reduced border columns and right-hand side: sum_i ER_i[:, n:]
                 for i in range(N):
                     s += CE[i, n + e, c]
-            if c < n + k:
-                Ms[n + e, c] = s
-            else:
-                b[n + e, 0] = -s + rhs[nY + e]
+            Ms[n + e, c] = s if c < n + k else -s + rhs[nY + e]
     for t in range(ez_s.shape[0]):
         Ms[n + ez_r[t], n + ez_c[t]] += nz[ez_s[t]]
     for j in range(extra.shape[0]):
         for c in range(k):
             Ms[n + q_jac + j, n + c] += extra[j, nY + c]
-    sm = lu_solve_inplace(Ms, b)
+    sm = lu_solve_augmented(Ms, n + k)
     if sm == 0.0:
         return -1.0
     det_sign[0] = sign * sm
     # mesh values, inner values, border unknowns
     w = np.empty(c1)
     for c in range(k):
-        w[n + c] = b[n + c, 0]
-        out[nY + c] = b[n + c, 0]
+        w[n + c] = Ms[n + c, n + k]
+        out[nY + c] = Ms[n + c, n + k]
     w[n + k] = 1.0
     for i in range(N):
         for r in range(n):
             s = H[i, r, n + k]
             for c in range(n + k):
-                s += H[i, r, c] * b[c, 0]
+                s += H[i, r, c] * Ms[c, n + k]
             w[r] = s
             out[i * nb + r] = s
         for r in range(mn):
@@ -311,11 +301,11 @@ def compiled_kernels():
     """(:func:`condensed_solve`, :func:`transfer_matrices`) compiled, their helpers compiled first:
     numba resolves a helper through this module's globals, so each global is rebound to its
     compiled version."""
-    globals()["lu_solve_inplace"] = compile_kernel(_PYTHON["lu_solve_inplace"])
+    globals()["lu_solve_augmented"] = compile_kernel(_PYTHON["lu_solve_augmented"])
     for name in ("inner_solve", "reduce_intervals"):
         globals()[name] = compile_kernel(_PYTHON[name])
     return compile_kernel(_PYTHON["condensed_solve"]), compile_kernel(_PYTHON["transfer_matrices"])
 
 
 #: the plain Python functions, before any rebinding
-_PYTHON = {f.__name__: f for f in (lu_solve_inplace, inner_solve, reduce_intervals, transfer_matrices, condensed_solve)}
+_PYTHON = {f.__name__: f for f in (lu_solve_augmented, inner_solve, reduce_intervals, transfer_matrices, condensed_solve)}
