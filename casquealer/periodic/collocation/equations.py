@@ -58,8 +58,8 @@ from casquealer.models.smoothing import project_sliders
 from casquealer.periodic.collocation.mesh import (
     adapt_mesh,
     check_mesh,
-    equidistributed_mesh,
     interval_defects,
+    mesh_too_coarse,
     node_times,
     nodes_on_mesh,
     orbit_from_nodes,
@@ -366,15 +366,12 @@ class CollocationEquations(PeriodicEquations):
         return rec, {"remeshes": len(meshes) - 1}
 
     # -- the mesh along a branch -------------------------------------------------------------------
-    #: a mesh is re-adapted when the equidistributed mesh puts this many of its points into one interval
-    REMESH_CROWDING = 3
-
     def rediscretise_monitor(self, min_steps: int = 12):
-        """Monitor ``(x, k) -> bool``: the mesh has become too coarse for the orbit x -- the mesh that
-        equidistributes its error estimate h^{m+1} |y^{(m+1)}| (:func:`~casquealer.periodic.collocation.mesh.adapt_mesh`,
-        as AUTO-07p does) puts :attr:`REMESH_CROWDING` or more of its points into one interval of this
-        mesh. Not within ``min_steps`` of the segment's start, nor on a step whose parameter
-        increment changed sign (a fold, which the engine locates on steps no monitor stopped)."""
+        """Monitor ``(x, k) -> bool``: the mesh has become too coarse for the orbit x
+        (:func:`~casquealer.periodic.collocation.mesh.mesh_too_coarse`: the mesh that equidistributes
+        its error estimate, as AUTO-07p adapts, crowds one interval of this mesh). Not within
+        ``min_steps`` of the segment's start, nor on a step whose parameter increment changed sign
+        (a fold, which the engine locates on steps no monitor stopped)."""
         state: dict = {"n": 0, "prev": None, "dp": None}
         ip = len(self.weights(1.0)) - 1
 
@@ -387,9 +384,7 @@ class CollocationEquations(PeriodicEquations):
             state["dp"] = dp
             if dp_prev is None or dp * dp_prev <= 0:
                 return False
-            target = equidistributed_mesh(self.unpack(x)[0], self.mesh, self.tab)
-            counts = np.bincount(np.searchsorted(self.mesh, target[1:-1], side="right") - 1, minlength=self.ntst)
-            return bool(counts.max() >= self.REMESH_CROWDING)
+            return mesh_too_coarse(self.unpack(x)[0], self.mesh, self.tab)
         return monitor
 
     def on_mesh(self, mesh: np.ndarray) -> "CollocationEquations":

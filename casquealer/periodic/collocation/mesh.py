@@ -135,6 +135,19 @@ def adapt_mesh(orbit: PeriodicOrbit, ntst: int | None = None) -> np.ndarray:
     return equidistributed_mesh(Y, mesh, tab, ntst)
 
 
+#: points of the equidistributed mesh in one interval of the current mesh that make it too coarse
+REMESH_CROWDING = 3
+
+
+def mesh_too_coarse(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) -> bool:
+    """Whether the mesh is too coarse for the node values Y (N, m+1, n): the mesh that
+    equidistributes their error estimate (:func:`equidistributed_mesh`, as AUTO-07p adapts) puts
+    :data:`REMESH_CROWDING` or more of its points into one interval of ``mesh``."""
+    target = equidistributed_mesh(Y, mesh, tab)
+    counts = np.bincount(np.searchsorted(mesh, target[1:-1], side="right") - 1, minlength=len(mesh) - 1)
+    return bool(counts.max() >= REMESH_CROWDING)
+
+
 def equidistributed_mesh(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable, ntst: int | None = None) -> np.ndarray:
     """:func:`adapt_mesh` from the node values Y (N, m+1, n) on ``mesh`` directly."""
     N, m = Y.shape[0], tab.ncol

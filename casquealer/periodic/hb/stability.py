@@ -18,6 +18,7 @@ from casquealer.core.system import System
 from casquealer.models.joints.elasto_slip import slider_positions
 from casquealer.models.mechanical import MechanicalModel
 from casquealer.periodic.branches import attach_stability, on_equilibrium
+from casquealer.periodic.collocation.mesh import adapt_mesh, mesh_too_coarse, orbit_nodes
 from casquealer.periodic.floquet import FloquetResult, max_nontrivial_abs
 from casquealer.periodic.hb.equations import HBEquations
 from casquealer.periodic.hb.hill import hill_exponents_from_samples, hill_order, hill_sample_count, sort_by_modulus
@@ -33,8 +34,13 @@ from casquealer.periodic.monodromy import floquet_multipliers
 from casquealer.periodic.orbit_solver import periodic_orbit
 from casquealer.periodic.shooting.event_orbit import event_driven_orbit
 
-#: collocation intervals of the orbit that decides an HB point its own multipliers cannot
-REFINE_NTST = 40
+#: collocation intervals of the orbit that decides an HB point its own multipliers cannot, tried in
+#: turn while the collocation orbit's verdict is marginal (each mesh uniform, or equidistributed
+#: where the orbit crowds it)
+REFINE_NTST = (20, 40)
+#: Newton iterations allowed to a refinement (from a converging HB start about 4; where the HB branch
+#: strays from the true one, e.g. past the true fold, there is no orbit to converge to)
+REFINE_MAX_ITER = 12
 #: Gauss monodromy error estimate above which the multipliers are not trusted
 GAUSS_TRUST = 1e-6
 
@@ -191,18 +197,28 @@ def _refined_floquet(hb: HBEquations, model: MechanicalModel, x: np.ndarray, own
     """Where the HB orbit's own multipliers cannot decide (the truncation error, seen in the
     trivial multiplier's |mu - 1|, exceeds a multiplier's distance to the unit circle), the true
     orbit next to it decides: the HB orbit corrected by collocation at the same parameters
-    (Newton from the HB orbit, adapted mesh) and its multipliers by condensation. It decides the
-    point's verdict (``details["decided_by"]`` of the HB result, see
+    (Newton from the HB orbit on the meshes of :data:`REFINE_NTST` in turn, until the collocation
+    orbit's verdict is not marginal; a uniform mesh, re-solved on the equidistributed mesh where
+    :func:`~casquealer.periodic.collocation.mesh.mesh_too_coarse` says so; a solve that fails ends
+    the refinement: a finer mesh from the same start does not make an orbit exist) and its
+    multipliers by condensation. It decides the point's verdict (``details["decided_by"]`` of the HB result, see
     :func:`~casquealer.periodic.branches.attach_stability`); the HB multipliers stay those of the
     branch, whose test functions follow the HB orbits (their folds are the HB folds). None when
-    the collocation solve fails (the HB reading stays undecided)."""
-    try:
-        orbit = periodic_orbit(model, hb.orbit(x), ntst=REFINE_NTST, adapt=1)
-        fl = floquet_multipliers(orbit)
-    except CasquealerError:
-        return None
-    fl.method = f"collocation orbit from the HB point (HB's own multipliers undecided, |mu_1 - 1| = {own.trivial_error:.1e})"
-    fl.details.update(period=float(orbit.period), hb_period=float(2 * np.pi / x[-2]))
+    every collocation solve fails (the HB reading stays undecided)."""
+    fl = None
+    for ntst in REFINE_NTST:
+        try:
+            orbit = periodic_orbit(model, hb.orbit(x), ntst=ntst, max_iter=REFINE_MAX_ITER)
+            if mesh_too_coarse(*orbit_nodes(orbit)):
+                orbit = periodic_orbit(model, orbit, ntst=ntst, mesh=adapt_mesh(orbit), max_iter=REFINE_MAX_ITER)
+            fl = floquet_multipliers(orbit)
+        except CasquealerError:
+            break
+        fl.method = (f"collocation orbit from the HB point, NTST {ntst} (HB's own multipliers undecided, "
+                     f"|mu_1 - 1| = {own.trivial_error:.1e})")
+        fl.details.update(period=float(orbit.period), hb_period=float(2 * np.pi / x[-2]), ntst=ntst)
+        if not fl.marginal:
+            break
     return fl
 
 
