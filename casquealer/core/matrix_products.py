@@ -63,6 +63,7 @@ overflows); x = Q_0 (x_a, u, 0).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -328,7 +329,7 @@ def _attach_alignment(info: ProductEigen, V: np.ndarray, flow, unit: bool = Fals
     f = np.asarray(flow, float).ravel()
     if len(f) != V.shape[0]:
         raise ValueError(f"flow has {len(f)} components, the factors are {V.shape[0]} x {V.shape[0]}")
-    nf = float(np.sqrt(f @ f))
+    nf = math.sqrt(float(f @ f))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         Vn = V if unit else V / np.sqrt(np.sum(V.real ** 2 + V.imag ** 2, axis=0))
         if nf > 0:  # |f - v (v^H f)| / |f|: accurate for small angles, unlike sqrt(1 - cos^2)
@@ -339,11 +340,13 @@ def _attach_alignment(info: ProductEigen, V: np.ndarray, flow, unit: bool = Fals
             s = np.full(V.shape[1], np.nan)
     info.vectors = Vn
     finite = np.isfinite(s)
-    if not finite.all():
+    if finite.all():
+        k = int(np.argmin(s))
+    else:
         s = np.where(finite, s, np.nan)
+        k = int(np.argmin(np.where(finite, s, np.inf))) if finite.any() else -1
     info.alignment = s
-    if finite.any():
-        k = int(np.argmin(np.where(finite, s, np.inf)))
+    if k >= 0:
         info.trivial_index = k if s[k] <= ALIGNMENT_LIMIT else None
 
 

@@ -174,18 +174,26 @@ class FloquetResult:
         """
         mu = np.asarray(mu, complex).ravel()
         n = len(mu)
-        with np.errstate(divide="ignore"):
-            la = np.log(np.abs(mu)) if log_abs is None else np.asarray(log_abs, float).ravel().copy()
+        if log_abs is None:
+            with np.errstate(divide="ignore"):
+                la = np.log(np.abs(mu))
+        else:
+            la = np.array(log_abs, float).ravel()
         if len(la) != n:
             raise ParameterError(f"log_abs has {len(la)} entries for {n} multipliers")
-        order = np.lexsort((-np.nan_to_num(mu.imag), -np.where(np.isnan(la), -np.inf, la)))
+        finite = bool(n) and bool(np.isfinite(mu).all())
+        if finite and not np.isnan(la).any():
+            order = np.lexsort((-mu.imag, -la))
+        else:  # nan sorts last
+            order = np.lexsort((-np.nan_to_num(mu.imag), -np.where(np.isnan(la), -np.inf, la)))
         mu, la = mu[order], la[order]
-        k = split_trivial(mu)[0] if n else -1
+        k = -1
         if trivial_index is not None and 0 <= int(trivial_index) < n:
             pos = int(np.flatnonzero(order == int(trivial_index))[0])
             k = pos if np.isfinite(mu[pos]) else k
+        if k < 0 and n:
+            k = split_trivial(mu)[0]
         notes = [note] if note else []
-        finite = bool(n) and bool(np.all(np.isfinite(mu)))
         if not finite:
             trusted = False
             notes.append("no multipliers" if not n else
@@ -195,19 +203,19 @@ class FloquetResult:
         if not err <= trust_error and np.isfinite(trivial):
             trusted = False
             notes.append(f"trivial multiplier error {err:.1e} > {trust_error:g}")
-        rest = np.delete(mu, k) if n else mu
+        rest = np.concatenate((mu[:k], mu[k + 1:])) if n else mu
         neutral = np.zeros(0, dtype=complex)
         if n_neutral:
             idx = np.sort(np.argsort(np.nan_to_num(np.abs(rest - 1.0), nan=np.inf), kind="stable")[:int(n_neutral)])
             neutral, rest = rest[idx], np.delete(rest, idx)
         with np.errstate(invalid="ignore"):
-            mx = float(np.max(np.abs(rest))) if len(rest) else 0.0
+            mx = float(np.abs(rest).max()) if len(rest) else 0.0
         tol = stability_tolerance(err) if margin is None else max(float(margin), stability_tolerance(err))
         stable = bool(finite and np.isfinite(tol) and mx < 1.0 - tol)
         unstable = bool(finite and np.isfinite(tol) and mx > 1.0 + tol)
         M = np.full((n, n), np.nan) if monodromy is None else np.asarray(monodromy)
         return cls(mu, trivial, err, rest, mx, tol, stable, unstable, not (stable or unstable), M,
-                   method, elapsed, int(np.sum(np.abs(mu) < 1e-10)), list(saltation), neutral,
+                   method, elapsed, int(np.count_nonzero(np.abs(mu) < 1e-10)), list(saltation), neutral,
                    bool(trusted), "; ".join(notes), la)
 
     @property

@@ -6,6 +6,7 @@ polynomial), so that branches computed by different methods overlay.
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import numpy as np
@@ -22,23 +23,29 @@ def signal_measures(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np.ndar
     u_HB = |a . q_1| / ||q_1|| (paper eq. 6) with q_1 the complex first-harmonic amplitudes
     (NaN without joint direction ``a`` or for a zero orbit).
     """
-    n = q.shape[0]
-    Q1 = 2.0 * np.fft.rfft(q, axis=0)[1] / n
+    n, d = q.shape
+    Q1 = (2.0 / n) * (_first_harmonic_row(n) @ q)  # DFT_1 alone, not the whole transform
     first = np.abs(Q1)
-
-    cols = np.arange(q.shape[1])
-
-    def extreme(sign):   # every column at once: the parabola through the extreme sample and its neighbours
-        k = np.argmax(sign * q, axis=0)
-        y0, y1, y2 = q[(k - 1) % n, cols], q[k, cols], q[(k + 1) % n, cols]
-        den = y0 - 2 * y1 + y2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(den != 0, y1 - 0.125 * (y2 - y0) ** 2 / np.where(den != 0, den, 1.0), y1)
-
-    peak = 0.5 * (extreme(+1) - extreme(-1))
+    # the maxima then the minima of every column: the parabola through the extreme sample and its neighbours
+    k = np.concatenate([np.argmax(q, axis=0), np.argmin(q, axis=0)])
+    cols = np.arange(2 * d) % d
+    y0, y1, y2 = q[(k - 1) % n, cols], q[k, cols], q[(k + 1) % n, cols]
+    den = y0 - 2 * y1 + y2
+    flat = den == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ext = np.where(flat, y1, y1 - 0.125 * (y2 - y0) ** 2 / np.where(flat, 1.0, den))
+    peak = 0.5 * (ext[:d] - ext[d:])
     nrm = np.linalg.norm(Q1)
     strain = float(abs(a @ Q1) / nrm) if (a is not None and nrm > 0) else float("nan")
     return first, peak, strain
+
+
+@functools.lru_cache(maxsize=8)
+def _first_harmonic_row(n: int) -> np.ndarray:
+    """exp(-2 pi i k / n), k = 0..n-1: the row of the DFT that gives the first harmonic."""
+    row = np.exp(-2j * np.pi * np.arange(n) / n)
+    row.flags.writeable = False
+    return row
 
 
 def joint_direction(model) -> np.ndarray | None:
