@@ -107,12 +107,12 @@ class SpectralTests:
     def crossings(self, a: Sequence[int], b: Sequence[int]) -> list[str] | None:
         """The kinds of the elementary crossings that take counts ``a`` to ``b``: [] for none (or a
         merge), [kind] for one, None when it takes more than one (split the step)."""
-        d = np.asarray(b, int) - np.asarray(a, int)
-        if not d.any():
+        d = tuple(int(bj) - int(aj) for aj, bj in zip(a, b))
+        if not any(d):
             return []
-        if any(np.array_equal(d, m) or np.array_equal(d, -np.asarray(m)) for m in self.merges):
+        if any(d == tuple(m) or d == tuple(-v for v in m) for m in self.merges):
             return []
-        changed = np.nonzero(d)[0]
+        changed = [j for j, v in enumerate(d) if v]
         if len(changed) == 1 and abs(d[changed[0]]) == self.sizes[changed[0]]:
             return [self.kinds[changed[0]]]
         return None
@@ -428,12 +428,12 @@ def _hidden_pair(points, valid, a, b, tests) -> float | None:
         triples.append((a, b, valid[i + 2]))
     pa, pb = points[a], points[b]
     for kind in tests.kinds:
-        ga, gb = pa.spectrum.tests.get(kind, np.nan), pb.spectrum.tests.get(kind, np.nan)
-        if not (np.isfinite(ga) and np.isfinite(gb)) or ga * gb <= 0:
+        ga, gb = pa.spectrum.tests.get(kind, math.nan), pb.spectrum.tests.get(kind, math.nan)
+        if not (math.isfinite(ga) and math.isfinite(gb)) or ga * gb <= 0:
             continue
         for tri in triples:
-            g3 = [points[k].spectrum.tests.get(kind, np.nan) for k in tri]
-            if not np.all(np.isfinite(g3)):
+            g3 = [points[k].spectrum.tests.get(kind, math.nan) for k in tri]
+            if not all(math.isfinite(g) for g in g3):
                 continue
             v = _two_roots_inside([points[k].s for k in tri], g3, pa.s, pb.s)
             if v is not None:
