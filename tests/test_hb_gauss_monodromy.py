@@ -135,19 +135,31 @@ def test_hill_and_monodromy_verdicts_agree_away_from_bifurcations(poly, paper_br
     assert checked > 100
 
 
-def test_half_period_blocks_give_the_full_hill_exponents(poly, paper_branches, monkeypatch):
-    br = paper_branches[(1, 3, 5)]
+@pytest.mark.parametrize("harmonics", [(1,), (1, 3, 5)])
+def test_half_period_block_against_the_full_hill_matrix_and_the_monodromy(poly, paper_branches, monkeypatch,
+                                                                          harmonics):
+    """With the half-period symmetry Hill's method solves the even block alone, on 0..H + 2: its
+    multipliers are those of the whole Hill matrix on 0..H + 2 (which decouples into the even and the
+    odd block) to the truncation error, and at least as close to the Gauss monodromy, an independent
+    method, as those of the whole matrix on the complete set 0..H."""
+    br = paper_branches[harmonics]
     i = int(np.argmin(np.abs(br.param - 20.0)))
     hb, x = br.equations(0), br.x[i]
     m = poly.with_params(kx=float(x[-1]))
-    H = hill.hill_order(hb.harmonics)
-    n = hill.hill_sample_count(hb.n_time, H)
-    J = orbit_jacobians(hb, m, x[:hb.layout.n_x], float(x[-2]), m.param_vector(), np.arange(n) / n)
-    T = 2 * np.pi / float(x[-2])
-    blocks = np.exp(hill.hill_exponents_from_samples(J, float(x[-2]), H) * T)
-    monkeypatch.setattr(hill, "HALF_PERIOD_TOL", -1.0)   # never reduce: the whole Hill matrix
-    full = np.exp(hill.hill_exponents_from_samples(J, float(x[-2]), H) * T)
-    assert nearest_distance(blocks, full) < 1e-9 and nearest_distance(full, blocks) < 1e-9
+    w, H = float(x[-2]), hill.hill_order(hb.harmonics)
+
+    def multipliers(order, reduce):
+        n = hill.hill_sample_count(hb.n_time, order)
+        J = orbit_jacobians(hb, m, x[:hb.layout.n_x], w, m.param_vector(), np.arange(n) / n)
+        with monkeypatch.context() as mp:
+            if not reduce:
+                mp.setattr(hill, "HALF_PERIOD_TOL", -1.0)   # never reduce: the whole Hill matrix
+            return np.exp(hill.hill_exponents_from_samples(J, w, order) * 2 * np.pi / w)
+
+    reduced, whole_h, whole_h2 = multipliers(H, True), multipliers(H, False), multipliers(H + 2, False)
+    gauss = hb_floquet(hb, x[:hb.layout.n_x], w, m).monodromy
+    assert nearest_distance(reduced, whole_h2) < 1e-4 and nearest_distance(whole_h2, reduced) < 1e-4
+    assert nearest_distance(reduced, gauss) <= nearest_distance(whole_h, gauss)
 
 
 def test_cvodes_is_an_option_of_the_branch_stability(poly, paper_branches):

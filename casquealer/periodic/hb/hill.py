@@ -31,10 +31,13 @@ close (a relative distance below about 2 pi ``COPY_TOL``) are then reported as o
 
 Half-period symmetry. When J(t + T/2) = J(t) on the samples (an orbit with odd harmonics only of
 an odd system, as the paper's HB {1} and {1, 3, 5}), the Hill matrix couples even harmonics with
-even ones and odd with odd: it is solved as its two blocks, on 0, 2, 4, ... and on 1, 3, 5, ...
-(the same exponents at a quarter of the cost), the candidates of both pooled and chosen by the
-same criterion (the trivial exponent, whose eigenvector dy/dt has odd harmonics only, is central
-in the odd block; the others may be central in either).
+even ones and odd with odd, and the odd block is, up to the truncation, the even block shifted by
+one harmonic: its eigenvalues are those of the even block plus i omega, the same multipliers.
+Only the even block is solved, on the harmonics 0, 2, 4, ... up to H + 2: an exponent whose central
+copy has odd harmonics (the trivial one, whose eigenvector dy/dt has odd harmonics only) appears
+there centred on harmonic +-1, and the two further harmonics resolve it. One eigenproblem instead
+of the two blocks on 0..H, and on the paper's branches closer to the Gauss monodromy than the whole
+matrix on 0..H (``benchmarks/README.md``, HB stability).
 """
 
 from __future__ import annotations
@@ -62,26 +65,21 @@ def hill_order(harmonics, n_harmonics: int | None = None) -> int:
 
 def hill_sample_count(n_time: int, H: int) -> int:
     """Uniform samples of J for Hill's method on 0..H: at least the HB's ``n_time`` and the AFT
-    default for the complete set (:func:`~casquealer.periodic.hb.equations.default_n_time`)."""
-    return max(int(n_time), default_n_time(range(1, H + 1)))
+    default (:func:`~casquealer.periodic.hb.equations.default_n_time`) for harmonics up to H + 2
+    (the reach of the half-period reduction, module docstring)."""
+    return max(int(n_time), default_n_time(range(1, H + 3)))
 
 
 def hill_exponents_from_samples(J: np.ndarray, omega: float, H: int) -> np.ndarray:
     """Floquet exponents (n,) by Hill's method on the complete set 0..H from J(y_HB(theta_k)) (N,
-    n, n) on N uniform samples theta_k = 2 pi k / N of one period (module docstring)."""
+    n, n) on N uniform samples theta_k = 2 pi k / N of one period (module docstring; with the
+    half-period symmetry on the even harmonics up to H + 2)."""
     J = np.asarray(J, float)
     N, n = J.shape[0], J.shape[1]
     w, H = float(omega), int(H)
     half = N % 2 == 0 and bool(np.max(np.abs(J[: N // 2] - J[N // 2:]))
                                <= HALF_PERIOD_TOL * max(1.0, float(np.max(np.abs(J)))))
-    blocks = ([(list(range(2, H + 1, 2)), True), (list(range(1, H + 1, 2)), False)] if half
-              else [(list(range(1, H + 1)), True)])
-    lams, centres = [], []
-    for hs, constant in blocks:
-        lam, centre = _hill_block(J, w, hs, constant)
-        lams.append(lam)
-        centres.append(centre)
-    lam, centre = np.concatenate(lams), np.concatenate(centres)
+    lam, centre = _hill_eigen(J, w, list(range(2, H + 3, 2)) if half else list(range(1, H + 1)))
     kept: list[int] = []
     for i in np.argsort(centre, kind="stable"):
         if any(_is_copy(lam[i], lam[j], w) for j in kept):
@@ -92,28 +90,27 @@ def hill_exponents_from_samples(J: np.ndarray, omega: float, H: int) -> np.ndarr
     return lam[kept]
 
 
-def _hill_block(J: np.ndarray, omega: float, hs: list[int], constant: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues of the Hill matrix on the basis (1 if ``constant``), cos h theta, sin h theta (h in
-    ``hs``), and the |mean signed harmonic| of each eigenvector (module docstring)."""
+def _hill_eigen(J: np.ndarray, omega: float, hs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of the Hill matrix on the basis 1, cos h theta, sin h theta (h in ``hs``), and
+    the |mean signed harmonic| of each eigenvector (module docstring)."""
     N, n = J.shape[0], J.shape[1]
-    E, P = _block_dft(tuple(hs), constant, N)
+    E, P = _dft(tuple(hs), N)
     m = E.shape[1]
     W = (J[:, :, :, None] * E[:, None, None, :]).reshape(N, -1)            # J_k[s, t] E[k, l]
     PJE = (P @ W).reshape(m, n, n, m).transpose(0, 1, 3, 2).reshape(m * n, m * n)
-    lam, V = np.linalg.eig(PJE - omega * np.kron(derivative_matrix(hs, constant), np.eye(n)))
+    lam, V = np.linalg.eig(PJE - omega * np.kron(derivative_matrix(hs, True), np.eye(n)))
     Vc = V.reshape(m, n, len(lam))                 # eigenvector i: Vc[:, :, i] (coefficient, state)
-    j0 = 1 if constant else 0
-    a, b = Vc[j0::2][: len(hs)], Vc[j0 + 1::2][: len(hs)]
+    a, b = Vc[1::2][: len(hs)], Vc[2::2][: len(hs)]
     w_pos = np.sum(np.abs(a - 1j * b) ** 2, axis=1)           # (len(hs), m n): 4 |e^{+i h theta} content|^2
     w_neg = np.sum(np.abs(a + 1j * b) ** 2, axis=1)           # e^{-i h theta}
-    total = np.sum(w_pos + w_neg, axis=0) + (4 * np.sum(np.abs(Vc[0]) ** 2, axis=0) if constant else 0.0)
+    total = np.sum(w_pos + w_neg, axis=0) + 4 * np.sum(np.abs(Vc[0]) ** 2, axis=0)
     return lam, np.abs(np.asarray(hs, float) @ (w_pos - w_neg)) / np.maximum(total, 1e-300)
 
 
 @lru_cache(maxsize=32)
-def _block_dft(hs: tuple, constant: bool, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """(E, P) of :func:`~casquealer.periodic.hb.equations.dft_matrices` (cached, read-only)."""
-    E, _, P = dft_matrices(hs, constant, N)
+def _dft(hs: tuple, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(E, P) of :func:`~casquealer.periodic.hb.equations.dft_matrices` with the constant (cached, read-only)."""
+    E, _, P = dft_matrices(hs, True, N)
     E.setflags(write=False)
     P.setflags(write=False)
     return E, P
