@@ -33,8 +33,12 @@ def test_condensed_solve_and_determinant_against_sparse_lu(monkeypatch, ntst):
     prob, x, d = collocation_problem(monkeypatch, "compiled", cq.BrakeModel.paper("polynomial"), ntst)
     cs = prob.condensed
     assert cs.compiled and kernel_path().startswith("compiled")
-    _, J = prob.evaluate(x, d)
-    rng = np.random.default_rng(1)
+    check_against_sparse_lu(cs, prob.evaluate(x, d)[1], np.random.default_rng(1))
+
+
+def check_against_sparse_lu(cs, J, rng):
+    """Random bordered systems [J; row] dx = rhs: the compiled condensed solve equals scipy's sparse
+    LU, and the determinant sign that of an LU factorisation."""
     for _ in range(3):
         row, rhs = rng.standard_normal(J.shape[1]), rng.standard_normal(J.shape[1])
         ref = spla.spsolve(sp.csc_matrix(append_row(J, row)), rhs)
@@ -55,14 +59,7 @@ def test_condensed_solve_without_kinematic_states(monkeypatch):
     rng = np.random.default_rng(2)
     x = rng.standard_normal(cs.ncol)
     x[E.n_y], x[-1] = 0.1, 28.0  # a short period (bounded transfer products) and r
-    _, J = prob.evaluate(x, E.update_data(x))
-    for _ in range(3):
-        row, rhs = rng.standard_normal(J.shape[1]), rng.standard_normal(J.shape[1])
-        ref = spla.spsolve(sp.csc_matrix(append_row(J, row)), rhs)
-        out = cs.solve(J.data, rhs, row)
-        assert cs.last_monodromy is not None  # the compiled recursion ran, no fallback
-        assert np.max(np.abs(out - ref)) <= 1e-10 * np.max(np.abs(ref))
-        assert cs.determinant_sign(J.data, row) == determinant_sign(append_row(J, row))
+    check_against_sparse_lu(cs, prob.evaluate(x, E.update_data(x))[1], rng)
 
 
 def test_residual_jacobian_and_transfer_matrices_agree_between_paths(monkeypatch):
