@@ -204,7 +204,7 @@ def _refined_floquet(hb: HBEquations, model: MechanicalModel, x: np.ndarray, own
     multipliers by condensation. It decides the point's verdict (``details["decided_by"]`` of the HB result, see
     :func:`~casquealer.periodic.branches.attach_stability`); the HB multipliers stay those of the
     branch, whose test functions follow the HB orbits (their folds are the HB folds). None when
-    every collocation solve fails (the HB reading stays undecided)."""
+    the first collocation solve fails (the HB reading stays undecided)."""
     fl = None
     for ntst in REFINE_NTST:
         try:
