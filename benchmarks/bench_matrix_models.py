@@ -120,24 +120,22 @@ def main():
         lines += ["", "target run, n = 100 000, HB {1} condensed, 100 steps with stability (wall: the continuation "
                       "call; the model and its Hopf point by CEA are built before it):"]
         runs = {"default workers": [], "serial": []}
-        for _rep in range(3):  # interleaved: the default (worker processes for the stability), then serial
-            for label, workers in (("default workers", None), ("serial", 1)):
-                if label == "serial" and _rep == 2:
-                    continue
-                t = child(100000, [1], True, steps=100, stability=True, tol=1e-9, timeout=1800, workers=workers)
-                runs[label].append(t)
-                lines.append(f"- {label}: " + json.dumps(t))
-                print(lines[-1], flush=True)
+        workers_of = {"default workers": None, "serial": 1}
+        # interleaved: the default (worker processes for the stability) and serial, A B A B A
+        for label in ("default workers", "serial", "default workers", "serial", "default workers"):
+            t = child(100000, [1], True, steps=100, stability=True, tol=1e-9, timeout=1800, workers=workers_of[label])
+            runs[label].append(t)
+            lines.append(f"- {label}: " + json.dumps(t))
+            print(lines[-1], flush=True)
         for label, rs in runs.items():
             ok = [r["wall"] for r in rs if "wall" in r]
             if ok:
                 lines.append(f"- {label}: median wall {statistics.median(ok):.1f} s over {len(ok)} runs")
         lines.append(f"- load average after the target runs: {os.getloadavg()[0]:.2f}")
     (out / ("target.md" if args.target_only else "table.md")).write_text("\n".join(lines) + "\n")
-    if args.target_only:
-        print("\n".join(lines))
-        return
     print("\n".join(lines))
+    if args.target_only:
+        return
     import matplotlib
 
     matplotlib.use("Agg")

@@ -324,9 +324,13 @@ def _parity_mismatch(tests, lo, hi, folds) -> bool:
     if tests.fold_kind is None:
         return False
     k = tests.kinds.index(tests.fold_kind)
-    n_folds = sum(1 for f in folds if lo[0] <= f <= hi[0])
     change = abs(hi[1].spectrum.counts[k] - lo[1].spectrum.counts[k])
-    return (change + n_folds) % 2 == 1
+    return (change + _folds_between(folds, lo, hi)) % 2 == 1
+
+
+def _folds_between(folds, lo, hi) -> int:
+    """The located folds (arc positions) between the local ends lo and hi (arc position, point)."""
+    return sum(1 for f in folds if lo[0] <= f <= hi[0])
 
 
 def _examine(points, valid, a, b, tests, seg, max_splits, s_tol, max_evals, folds=()):
@@ -357,7 +361,7 @@ def _fold_crossing(tests, kind, lo, hi, folds, between) -> Crossing | None:
     """The crossing of ``tests.fold_kind`` between the local ends lo and hi (arc position, point) when
     it is that of the one located fold between them (an odd number of folds: the parity rule has
     been checked), else None."""
-    if kind != tests.fold_kind or sum(1 for f in folds if lo[0] <= f <= hi[0]) % 2 == 0:
+    if kind != tests.fold_kind or _folds_between(folds, lo, hi) % 2 == 0:
         return None
     return Crossing(kind, _direction(tests, kind, lo[1], hi[1]), lo[1].x, None, between, False,
                     message="the crossing of the fold located in this step", at_fold=True)

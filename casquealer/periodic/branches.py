@@ -365,10 +365,8 @@ def mirror_guard(base: System, param: str, deviation, weights, equilibrium_of, o
         lo, hi = sorted((float(xk[-1]), float(xn[-1])))
         pad = 1e-6 * max(1.0, abs(hi)) + (hi - lo)
         try:
-            if is_large(base):
-                return bool(cea_hopf_points(base, param, (lo - pad, hi + pad), band_around(float(omega(xk))), n=3))
-            y0 = equilibrium_of(xk, lo - pad)
-            return bool(hopf_points(base, param, (lo - pad, hi + pad), n=21, y0=y0 if np.any(y0) else None))
+            return bool(_hopf_points_in(base, param, (lo - pad, hi + pad), float(omega(xk)),
+                                        lambda: equilibrium_of(xk, lo - pad)))
         except (ConvergenceError, ParameterError):  # no equilibrium near the orbit (or the bracket leaves
             return False                             # the parameter's range): no Hopf point to pass through
     return accept
@@ -537,17 +535,24 @@ def _end_hopf_point(base, param, p_prev, p_end, omega_est, y_guess):
     half = max(abs(p_end - p_prev), 1e-6 * max(1.0, abs(p_end)))
     mid = 0.5 * (p_prev + p_end)
     try:
-        if is_large(base):
-            hps = cea_hopf_points(base, param, (mid - 2 * half, mid + 2 * half), band_around(omega_est), n=3)
-        else:
-            hps = hopf_points(base, param, (mid - 2 * half, mid + 2 * half), n=21,
-                              y0=y_guess if np.any(y_guess) else None)
+        hps = _hopf_points_in(base, param, (mid - 2 * half, mid + 2 * half), omega_est, lambda: y_guess)
     except ConvergenceError:
         hps = []
     if hps:
         hp = min(hps, key=lambda h: abs(h.value - mid))
         return hp.value, hp.omega
     return mid, omega_est
+
+
+def _hopf_points_in(base: System, param: str, bracket: tuple[float, float], omega: float,
+                    equilibrium: Callable[[], np.ndarray]) -> list:
+    """The Hopf points of ``base`` in a small parameter bracket next to an orbit of frequency
+    ``omega``: a large matrix model's by CEA in the band around omega, else by the dense search from
+    the equilibrium ``equilibrium()`` (only asked for then; all zeros: the search's own start)."""
+    if is_large(base):
+        return cea_hopf_points(base, param, bracket, band_around(omega), n=3)
+    y0 = equilibrium()
+    return hopf_points(base, param, bracket, n=21, y0=y0 if np.any(y0) else None)
 
 
 def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed, measure, meta_extra: dict,

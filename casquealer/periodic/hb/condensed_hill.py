@@ -79,9 +79,9 @@ def _joint_derivatives(E, x: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, np
 
 
 class _HillData:
-    """What both eigen-solvers use at one orbit: the structure, the LUs of H_0..H_H, the Fourier
-    matrices S and Gamma of the joints' derivatives (nb nj square, blocks k, l = -H..H) and
-    Zpos = H_k^{-1} A for k = 0..H."""
+    """What the shift-invert Arnoldi (:func:`arnoldi_exponents`) uses at one orbit: the structure,
+    the LUs of H_0..H_H, the Fourier matrices S and Gamma of the joints' derivatives (nb nj square,
+    blocks k, l = -H..H) and Zpos = H_k^{-1} A for k = 0..H."""
 
     def __init__(self, E, x: np.ndarray, H: int):
         self.H, self.nj, self.n = H, E.n_joints, E.model.n

@@ -18,7 +18,7 @@ from casquealer.core.system import System
 from casquealer.models.joints.elasto_slip import slider_positions
 from casquealer.models.mechanical import MechanicalModel
 from casquealer.periodic.branches import attach_stability, on_equilibrium
-from casquealer.periodic.collocation.mesh import adapt_mesh, mesh_too_coarse, orbit_nodes
+from casquealer.periodic.collocation.mesh import equidistributed_mesh, mesh_too_coarse, orbit_nodes
 from casquealer.periodic.floquet import FloquetResult, max_nontrivial_abs
 from casquealer.periodic.hb.equations import HBEquations
 from casquealer.periodic.hb.hill import hill_exponents_from_samples, hill_order, hill_sample_count, sort_by_modulus
@@ -209,8 +209,10 @@ def _refined_floquet(hb: HBEquations, model: MechanicalModel, x: np.ndarray, own
     for ntst in REFINE_NTST:
         try:
             orbit = periodic_orbit(model, hb.orbit(x), ntst=ntst, max_iter=REFINE_MAX_ITER)
-            if mesh_too_coarse(*orbit_nodes(orbit)):
-                orbit = periodic_orbit(model, orbit, ntst=ntst, mesh=adapt_mesh(orbit), max_iter=REFINE_MAX_ITER)
+            nodes = orbit_nodes(orbit)
+            if mesh_too_coarse(*nodes):
+                orbit = periodic_orbit(model, orbit, ntst=ntst, mesh=equidistributed_mesh(*nodes),
+                                       max_iter=REFINE_MAX_ITER)
             fl = floquet_multipliers(orbit)
         except CasquealerError:
             break
