@@ -230,14 +230,17 @@ def formed_product_eigenvalues(M: np.ndarray, growth: float, n_factors: int,
         mu, info = _failed(n, "product", f"eig of the product failed ({exc})")
         info.safe, info.growth, info.product = False, g, M
         return mu, info
-    kappa = np.sqrt(np.sum(W.real ** 2 + W.imag ** 2, axis=1))  # ||x_j|| ||y_j|| / |y_j^H x_j|, ||x_j|| = 1
+    kappa = np.linalg.norm(W, axis=1)  # ||x_j|| ||y_j|| / |y_j^H x_j|, ||x_j|| = 1
     err = kappa * (n * max(int(n_factors), 1) * _EPS * max(g, 1.0))
     aw = np.abs(w)
-    rel = err / np.maximum(1.0, aw)
-    safe = bool(g <= PRODUCT_GROWTH_LIMIT and rel.max() <= PRODUCT_ERROR_LIMIT) if n else True
-    message = "" if safe else f"partial products up to {g:.1e}, error estimate {float(rel.max()):.1e}"
-    with np.errstate(divide="ignore"):
+    worst = float((err / np.maximum(1.0, aw)).max()) if n else 0.0
+    safe = g <= PRODUCT_GROWTH_LIMIT and worst <= PRODUCT_ERROR_LIMIT
+    message = "" if safe else f"partial products up to {g:.1e}, error estimate {worst:.1e}"
+    if aw.all():
         log_abs = np.log(aw)
+    else:
+        with np.errstate(divide="ignore"):
+            log_abs = np.log(aw)
     info = ProductEigen("product", log_abs, safe, g, err, product=M, message=message)
     w = w.astype(complex, copy=False)
     if flow is not None:
@@ -308,7 +311,7 @@ def _sorted(mu: np.ndarray, info: ProductEigen) -> tuple[np.ndarray, ProductEige
     """Sort by log|mu| descending, then imaginary part descending (nan last), and permute the
     per-eigenvalue fields alike."""
     la = info.log_abs
-    if np.isnan(la).any() or np.isnan(mu.imag).any():
+    if math.isnan(float(la.sum())) or math.isnan(float(mu.imag.sum())):  # a nan (or inf - inf: the nan-safe sort too)
         order = np.lexsort((-np.nan_to_num(mu.imag), -np.where(np.isnan(la), -np.inf, la)))
     else:
         order = np.lexsort((-mu.imag, -la))
@@ -331,11 +334,10 @@ def _attach_alignment(info: ProductEigen, V: np.ndarray, flow, unit: bool = Fals
         raise ValueError(f"flow has {len(f)} components, the factors are {V.shape[0]} x {V.shape[0]}")
     nf = math.sqrt(float(f @ f))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        Vn = V if unit else V / np.sqrt(np.sum(V.real ** 2 + V.imag ** 2, axis=0))
+        Vn = V if unit else V / np.linalg.norm(V, axis=0)
         if nf > 0:  # |f - v (v^H f)| / |f|: accurate for small angles, unlike sqrt(1 - cos^2)
             fu = f / nf
-            r = fu[:, None] - Vn * (Vn.conj().T @ fu)[None, :]
-            s = np.sqrt(np.sum(r.real ** 2 + r.imag ** 2, axis=0))
+            s = np.linalg.norm(fu[:, None] - Vn * (Vn.conj().T @ fu)[None, :], axis=0)
         else:
             s = np.full(V.shape[1], np.nan)
     info.vectors = Vn

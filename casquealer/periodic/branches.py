@@ -358,9 +358,18 @@ def mirror_guard(base: System, param: str, deviation, weights, equilibrium_of, o
     matrix model's Hopf points by CEA in the band around the orbit's frequency ``omega(x)``).
     Without one in the step's bracket it is a jump onto the half-period-shifted copy of the
     branch, and the step is refused."""
+    last: list = []  # (x, deviation(x)) of the last two points asked about: a step's start was the previous step's end
+
+    def deviation_of(x):
+        for xx, d in last:
+            if xx is x:
+                return d
+        d = deviation(x)
+        last[:] = [*last[-1:], (x, d)]
+        return d
 
     def accept(xk, xn):
-        if np.dot(weights * deviation(xn), deviation(xk)) >= 0:
+        if np.dot(weights * deviation_of(xn), deviation_of(xk)) >= 0:
             return True
         lo, hi = sorted((float(xk[-1]), float(xn[-1])))
         pad = 1e-6 * max(1.0, abs(hi)) + (hi - lo)

@@ -200,8 +200,16 @@ class CollocationEquations(PeriodicEquations):
         return np.r_[Yref, pv, np.diff(self.mesh)]
 
     def update_data(self, x: np.ndarray, data: Any = None) -> np.ndarray:
-        """New data after an accepted point x: the phase reference becomes x's orbit."""
-        return self.data_value(np.asarray(x))
+        """New data after an accepted point x: the phase reference becomes x's orbit (the fixed
+        parameters and the mesh, the rest of :meth:`data_value`, are this discretisation's)."""
+        nY = self.core.nY
+        tail = self.__dict__.get("_data_tail")
+        if tail is None or tail[0] is not self.system or tail[1] is not self.mesh:
+            tail = self._data_tail = (self.system, self.mesh, self.data_value(np.zeros(nY))[nY:])
+        out = np.empty(nY + len(tail[2]))
+        out[:nY] = np.asarray(x, float).ravel()[:nY]
+        out[nY:] = tail[2]
+        return out
 
     def weights(self, param_weight: float = 1.0) -> np.ndarray:
         """Arclength weights: node values weighted by their share of the period (so the norm

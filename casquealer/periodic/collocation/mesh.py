@@ -155,9 +155,12 @@ def equidistributed_mesh(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable,
     h = np.diff(mesh)
     d = derivative_estimate(Y, mesh, tab)
     rho = d ** (1.0 / (m + 1))
-    rho = np.maximum(rho, 1e-3 * max(rho.mean(), 1e-300))
-    F = np.r_[0.0, np.cumsum(rho * h)]
-    targets = np.linspace(0.0, F[-1], ntst + 1)
+    rho = np.maximum(rho, 1e-3 * max(float(rho.mean()), 1e-300))
+    F = np.empty(len(mesh))  # [0, cumsum(rho h)]
+    F[0] = 0.0
+    np.cumsum(rho * h, out=F[1:])
+    targets = np.arange(ntst + 1) * (F[-1] / ntst)  # np.linspace(0, F[-1], ntst + 1), without its overhead
+    targets[-1] = F[-1]
     new = np.interp(targets, F, mesh)
     new[0], new[-1] = 0.0, 1.0
     return new
