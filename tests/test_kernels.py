@@ -36,6 +36,44 @@ def test_condensed_solve_and_determinant_against_sparse_lu(monkeypatch, ntst):
     check_against_sparse_lu(cs, prob.evaluate(x, d)[1], np.random.default_rng(1))
 
 
+def test_intervals_the_lanes_cannot_take_are_reduced_with_pivoting(monkeypatch):
+    """The kernel reduces the intervals side by side with an unpivoted LU; an interval whose K block
+    is not the constant one (here interval 5's, scaled) goes through the pivoted reduction alone,
+    and the solve still equals sparse LU."""
+    prob, x, d = collocation_problem(monkeypatch, "compiled", cq.BrakeModel.paper("polynomial"), 40)
+    cs = prob.condensed
+    J = prob.evaluate(x, d)[1].copy()
+    aug_src, aug_loc, aug_ptr = cs._kernel_indices[:3]
+    mK, W = cs._kernel_kinematic[0].shape[0], cs.m * cs.n + cs.n + cs.k + 1
+    i = 5
+    loc, src = aug_loc[aug_ptr[i]:aug_ptr[i + 1]], aug_src[aug_ptr[i]:aug_ptr[i + 1]]
+    in_block = (loc // W < mK) & (loc % W < mK) & (J.data[src] != 0)
+    assert in_block.any()
+    J.data[src[in_block]] *= 1.01
+    check_against_sparse_lu(cs, J, np.random.default_rng(3))
+
+
+def test_unpivoted_lanes_flag_a_small_pivot():
+    """``lu_in_lanes`` solves each lane as numpy does and flags a lane whose pivot is below the
+    threshold (it then needs the pivoted LU)."""
+    from casquealer.periodic.collocation import condensation_kernel as ck
+
+    ck.compiled_kernels()
+    rng = np.random.default_rng(4)
+    p, r, nl = 6, 3, 5
+    M = rng.standard_normal((nl, p, p + r)) + 4 * np.eye(p, p + r)
+    M[2, 0, 0] = 1e-3 * np.abs(M[2, 1:p, 0]).max()  # lane 2 needs a row exchange at the first step
+    S = np.ascontiguousarray(np.moveaxis(M, 0, -1))
+    ok = np.ones(ck.LANES, np.bool_)
+    sg, f, mx = (np.empty(ck.LANES) for _ in range(3))
+    ck.lu_in_lanes(S, p, nl, ok, sg, f, mx)
+    assert list(ok[:nl]) == [True, True, False, True, True]
+    for t in (0, 1, 3, 4):
+        ref = np.linalg.solve(M[t, :, :p], M[t, :, p:])
+        assert np.max(np.abs(S[:, p:, t] - ref)) <= 1e-12 * np.max(np.abs(ref))
+        assert sg[t] == np.sign(np.linalg.det(M[t, :, :p]))
+
+
 def check_against_sparse_lu(cs, J, rng):
     """Random bordered systems [J; row] dx = rhs: the compiled condensed solve equals scipy's sparse
     LU, and the determinant sign that of an LU factorisation."""

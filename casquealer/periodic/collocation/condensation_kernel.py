@@ -4,8 +4,10 @@ The same elimination as :meth:`CondensedSolver.solve
 <casquealer.periodic.collocation.condensation.CondensedSolver.solve>` (see its docstring for the
 block names), written as plain loops over the mesh intervals for :func:`casquealer.core.kernels.compile_kernel`:
 
-1. per interval, X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i] by LU with partial pivoting (after the
-   kinematic elimination where the solver found it valid);
+1. per interval, X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i]: with the kinematic elimination,
+   :data:`LANES` intervals side by side (one SIMD lane each) by an LU with threshold pivoting,
+   an interval that needs row exchanges alone by LU with partial pivoting (the same solution to
+   rounding), without it interval by interval with partial pivoting;
 2. the reduced maps [T_i | G_i | -c_i] = [Bk_i | Zk_i | -rk_i] - Ak_i X_i and the bordering rows
    reduced the same way;
 3. the recursion H_0 = [I, 0], H_{i+1} = [T_i | G_i | -c_i] H_i + [0 | G_i | -c_i] (y_i = H_i [y_0; z; 1]),
@@ -115,68 +117,308 @@ def inner_solve(aug_i, Ekk, X_i, P, SA) -> float:
     return sign
 
 
-def reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, kb_src, kb_loc,
-                     kb_ptr, Ckk, Ekk, ckk_sign, X, CE) -> float:
-    """Interval by interval (each loaded while it is in cache): the Jacobian nonzeros of the interval
-    written into zeroed blocks [Ac | Bc | Zc | -rc] and [Ak | Bk | Zk | -rk | C] (``rhs`` of length 0:
-    zero right-hand sides), the caller's bordering rows restricted to it, the checks C_i = -I and
-    (kinematic elimination) K block = Ckk, the inner solve X_i (:func:`inner_solve`) and the
-    reduced maps CE_i = kb_i[:, mn:mn + c1] - kb_i[:, :mn] X_i (continuity rows, then bordering
-    rows; CE may hold the continuity rows only). Returns the sign of prod_i det(Ac_i), 0.0 where
-    the caller must take the numpy path (C_i not -I, a singular block)."""
+#: intervals reduced side by side by :func:`reduce_intervals_in_lanes`, one per SIMD lane
+LANES = 16
+#: the unpivoted LU of :func:`lu_in_lanes` accepts a pivot of at least this fraction of the largest
+#: entry below it in its column (threshold pivoting: element growth at most (1 + 1 / PIVOT_THRESHOLD)
+#: per step); an interval with a smaller pivot is reduced again with partial pivoting
+PIVOT_THRESHOLD = 0.1
+
+
+def load_continuity(i, nz, rhs, extra, q_jac, ein_cols, e0_cols, kb_src, kb_loc, kb_ptr, mn, K) -> bool:
+    """Interval i's continuity block [Ak | Bk | Zk | -rk | C] and the caller's bordering rows
+    restricted to it into K (zeroed first; ``rhs`` of length 0: zero right-hand sides). False
+    where C_i is not -I."""
+    n = e0_cols.shape[1]
+    W = K.shape[1] - n
+    k = W - mn - n - 1
+    K[:, :] = 0.0
+    fk = K.reshape(-1)
+    for t in range(kb_ptr[i], kb_ptr[i + 1]):
+        fk[kb_loc[t]] = nz[kb_src[t]]
+    for r in range(n):
+        for c in range(n):
+            if K[r, W + c] != (-1.0 if r == c else 0.0):
+                return False
+    if rhs.shape[0] > 0:
+        for r in range(n):
+            K[r, mn + n + k] = -rhs[i * (mn + n) + mn + r]
+    for j in range(extra.shape[0]):
+        for r in range(mn):
+            K[n + q_jac + j, r] = extra[j, ein_cols[i, r]]
+        for r in range(n):
+            K[n + q_jac + j, mn + r] = extra[j, e0_cols[i, r]]
+    return True
+
+
+def load_collocation(i, nz, rhs, perm, aug_src, aug_loc, aug_ptr, n, A) -> None:
+    """Interval i's collocation block [Ac | Bc | Zc | -rc] into A (mn x W, zeroed first)."""
+    mn, W = A.shape
+    A[:, :] = 0.0
+    fa = A.reshape(-1)
+    for t in range(aug_ptr[i], aug_ptr[i + 1]):
+        fa[aug_loc[t]] = nz[aug_src[t]]
+    if rhs.shape[0] > 0:
+        for r in range(mn):
+            A[r, W - 1] = -rhs[i * (mn + n) + perm[r]]
+
+
+def kinematic_block_matches(A, Ckk) -> bool:
+    """Whether the K block of A (its leading mK x mK) equals Ckk, so that the kinematic
+    elimination applies (False without kinematic states)."""
+    mK = Ckk.shape[0]
+    if mK == 0:
+        return False
+    for r in range(mK):
+        for c in range(mK):
+            if A[r, c] != Ckk[r, c]:
+                return False
+    return True
+
+
+def reduced_maps(K, X_i, CE_i) -> None:
+    """CE_i = K[:, mn:mn + c1] - K[:, :mn] X_i for the rows of CE_i (continuity rows, then
+    bordering rows)."""
+    rows, c1 = CE_i.shape
+    mn = X_i.shape[0]
+    for r in range(rows):
+        for c in range(c1):
+            CE_i[r, c] = K[r, mn + c]
+        for q in range(mn):
+            a = K[r, q]
+            if a != 0.0:
+                for c in range(c1):
+                    CE_i[r, c] -= a * X_i[q, c]
+
+
+def reduce_interval(i, nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, Ckk, Ekk,
+                    ckk_sign, A, P, SA, X, CE, K) -> float:
+    """Interval i alone (``K`` already loaded by :func:`load_continuity`): its collocation block,
+    the inner solve X_i with partial pivoting (:func:`inner_solve`) and the reduced maps CE_i.
+    Returns the sign of det(Ac_i), 0.0 at a singular block."""
+    n = e0_cols.shape[1]
+    load_collocation(i, nz, rhs, perm, aug_src, aug_loc, aug_ptr, n, A)
+    kin = kinematic_block_matches(A, Ckk)
+    si = inner_solve(A, Ekk if kin else np.zeros((0, 0)), X[i], P, SA)  # contiguous like Ekk: one compiled type
+    if si == 0.0:
+        return 0.0
+    reduced_maps(K, X[i], CE[i])
+    return si * (ckk_sign if kin else 1.0)
+
+
+def lu_in_lanes(S, p, nl, ok, sg, f, mx) -> None:
+    """The augmented rows S = [A | B] (p x (p + r) x lanes) of ``nl`` systems side by side, each
+    solved A X = B in place without pivoting (S[:, p:] holds X afterwards), the lane index
+    innermost so that every loop over the lanes is one vector operation. Lanes with a pivot below
+    :data:`PIVOT_THRESHOLD` of its column's largest entry, zero or not finite get ``ok`` False (their
+    values are then meaningless); ``sg`` gets the sign of det(A) of each lane; ``f`` and ``mx`` are
+    work arrays of the lanes' length."""
+    w = S.shape[1]
+    for t in range(nl):
+        sg[t] = 1.0
+    for c in range(p):
+        for t in range(nl):
+            mx[t] = abs(S[c, c, t])
+        for i in range(c + 1, p):
+            for t in range(nl):
+                v = abs(S[i, c, t])
+                mx[t] = v if v > mx[t] else mx[t]
+        for t in range(nl):
+            d = S[c, c, t]
+            if not (abs(d) >= PIVOT_THRESHOLD * mx[t] and abs(d) > 0.0 and mx[t] < np.inf):
+                ok[t] = False
+                d = 1.0
+            if d < 0.0:
+                sg[t] = -sg[t]
+            f[t] = 1.0 / d
+        for i in range(c + 1, p):
+            for t in range(nl):
+                mx[t] = S[i, c, t] * f[t]  # the multiplier l_ic
+            for j in range(c + 1, w):
+                for t in range(nl):
+                    S[i, j, t] -= mx[t] * S[c, j, t]
+    for c in range(p - 1, -1, -1):
+        for i in range(c + 1, p):
+            for t in range(nl):
+                mx[t] = S[c, i, t]
+            for j in range(p, w):
+                for t in range(nl):
+                    S[c, j, t] -= mx[t] * S[i, j, t]
+        for t in range(nl):
+            d = S[c, c, t]
+            f[t] = 1.0 / d if d != 0.0 else 0.0
+        for j in range(p, w):
+            for t in range(nl):
+                S[c, j, t] *= f[t]
+
+
+def reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, kb_src,
+                              kb_loc, kb_ptr, Ckk, Ekk, ckk_sign, X, CE) -> float:
+    """:func:`reduce_intervals` with the kinematic elimination, :data:`LANES` intervals at a time side
+    by side (the lane index innermost: the blocks, P = Ekk [Akr | Z_K], the Schur complement with
+    its right-hand sides [Arr | Z_R] - Ark P and its LU by :func:`lu_in_lanes`, X_K = P_z - P_r X_R
+    and the reduced maps, each loop over the lanes one vector operation; products skip terms that
+    vanish in every lane). An interval whose K block is not Ckk or whose unpivoted LU meets a small
+    pivot is reduced alone with partial pivoting (:func:`reduce_interval`). Same arguments and result."""
     N, mn, c1 = X.shape[0], X.shape[1], X.shape[2]
     n = e0_cols.shape[1]
     k = c1 - n - 1
-    nb = mn + n
     W = mn + c1
-    A = np.zeros((mn, W))
-    K = np.zeros((n + k, W + n))
     mK = Ckk.shape[0]
-    P = np.empty((mK, mn - mK + c1))
-    SA = np.empty((mn - mK, mn - mK + c1))
-    no_kin = np.zeros((0, 0))
+    mR = mn - mK
+    w = mR + c1
     rows = CE.shape[1]
+    nb = mn + n
+    L = LANES
+    AT = np.empty((mn, W, L))
+    KT = np.empty((n + k, W + n, L))
+    P = np.empty((mK, w, L))
+    S = np.empty((mR, w, L))
+    XT = np.empty((mn, c1, L))
+    CT = np.empty((rows, c1, L))
+    ok = np.empty(L, np.bool_)
+    sg, f, mx = np.empty(L), np.empty(L), np.empty(L)
+    A1, P1, SA1, K1 = np.empty((mn, W)), np.empty((mK, w)), np.empty((mR, w)), np.empty((n + k, W + n))
     sign = 1.0
-    for i in range(N):
-        A[:, :] = 0.0
-        K[:, :] = 0.0
-        fa = A.reshape(-1)
-        for t in range(aug_ptr[i], aug_ptr[i + 1]):
-            fa[aug_loc[t]] = nz[aug_src[t]]
-        fk = K.reshape(-1)
-        for t in range(kb_ptr[i], kb_ptr[i + 1]):
-            fk[kb_loc[t]] = nz[kb_src[t]]
+    for i0 in range(0, N, L):
+        nl = min(L, N - i0)
+        # the blocks of the nl intervals, lane t = interval i0 + t
+        AT[:, :, :] = 0.0
+        KT[:, :, :] = 0.0
+        fa, fk = AT.reshape(-1), KT.reshape(-1)
+        for t in range(nl):
+            i = i0 + t
+            for s in range(aug_ptr[i], aug_ptr[i + 1]):
+                fa[aug_loc[s] * L + t] = nz[aug_src[s]]
+            for s in range(kb_ptr[i], kb_ptr[i + 1]):
+                fk[kb_loc[s] * L + t] = nz[kb_src[s]]
+            if rhs.shape[0] > 0:
+                for r in range(mn):
+                    AT[r, W - 1, t] = -rhs[i * nb + perm[r]]
+                for r in range(n):
+                    KT[r, W - 1, t] = -rhs[i * nb + mn + r]
+            for j in range(extra.shape[0]):
+                for r in range(mn):
+                    KT[n + q_jac + j, r, t] = extra[j, ein_cols[i, r]]
+                for r in range(n):
+                    KT[n + q_jac + j, mn + r, t] = extra[j, e0_cols[i, r]]
+        for t in range(nl):
+            ok[t] = True
         for r in range(n):
             for c in range(n):
-                if K[r, W + c] != (-1.0 if r == c else 0.0):
-                    return 0.0
-        if rhs.shape[0] > 0:
-            for r in range(mn):
-                A[r, mn + n + k] = -rhs[i * nb + perm[r]]
-            for r in range(n):
-                K[r, mn + n + k] = -rhs[i * nb + mn + r]
-        for j in range(extra.shape[0]):
-            for r in range(mn):
-                K[n + q_jac + j, r] = extra[j, ein_cols[i, r]]
-            for r in range(n):
-                K[n + q_jac + j, mn + r] = extra[j, e0_cols[i, r]]
-        kin = mK > 0
+                for t in range(nl):
+                    if KT[r, W + c, t] != (-1.0 if r == c else 0.0):
+                        return 0.0
         for r in range(mK):
             for c in range(mK):
-                if A[r, c] != Ckk[r, c]:
-                    kin = False
-        si = inner_solve(A, Ekk if kin else no_kin, X[i], P, SA)
-        if si == 0.0:
-            return 0.0
-        sign *= si * (ckk_sign if kin else 1.0)
+                e = Ckk[r, c]
+                for t in range(nl):
+                    if AT[r, c, t] != e:
+                        ok[t] = False
+        # P = Ekk [Akr | Z_K]
+        for r in range(mK):
+            for c in range(w):
+                for t in range(nl):
+                    P[r, c, t] = 0.0
+            for q in range(mK):
+                e = Ekk[r, q]
+                if e != 0.0:
+                    for c in range(w):
+                        for t in range(nl):
+                            P[r, c, t] += e * AT[q, mK + c, t]
+        # S = [Arr | Z_R] - Ark P
+        for r in range(mR):
+            for c in range(w):
+                for t in range(nl):
+                    S[r, c, t] = AT[mK + r, mK + c, t]
+            for q in range(mK):
+                if _any_nonzero(AT[mK + r, q], nl):
+                    for c in range(w):
+                        for t in range(nl):
+                            S[r, c, t] -= AT[mK + r, q, t] * P[q, c, t]
+        lu_in_lanes(S, mR, nl, ok, sg, f, mx)
+        # X = [P_z - P_r X_R; X_R]
+        for r in range(mK):
+            for c in range(c1):
+                for t in range(nl):
+                    XT[r, c, t] = P[r, mR + c, t]
+            for q in range(mR):
+                if _any_nonzero(P[r, q], nl):
+                    for c in range(c1):
+                        for t in range(nl):
+                            XT[r, c, t] -= P[r, q, t] * S[q, mR + c, t]
+        for r in range(mR):
+            for c in range(c1):
+                for t in range(nl):
+                    XT[mK + r, c, t] = S[r, mR + c, t]
+        # the reduced maps CE = K[:, mn:mn + c1] - K[:, :mn] X
         for r in range(rows):
             for c in range(c1):
-                CE[i, r, c] = K[r, mn + c]
+                for t in range(nl):
+                    CT[r, c, t] = KT[r, mn + c, t]
             for q in range(mn):
-                a = K[r, q]
-                if a != 0.0:
+                if _any_nonzero(KT[r, q], nl):
                     for c in range(c1):
-                        CE[i, r, c] -= a * X[i, q, c]
+                        for t in range(nl):
+                            CT[r, c, t] -= KT[r, q, t] * XT[q, c, t]
+        for t in range(nl):
+            i = i0 + t
+            if ok[t]:
+                for r in range(mn):
+                    for c in range(c1):
+                        X[i, r, c] = XT[r, c, t]
+                for r in range(rows):
+                    for c in range(c1):
+                        CE[i, r, c] = CT[r, c, t]
+                sign *= sg[t] * ckk_sign
+            else:
+                load_continuity(i, nz, rhs, extra, q_jac, ein_cols, e0_cols, kb_src, kb_loc, kb_ptr, mn, K1)
+                si = reduce_interval(i, nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, Ckk,
+                                     Ekk, ckk_sign, A1, P1, SA1, X, CE, K1)
+                if si == 0.0:
+                    return 0.0
+                sign *= si
+    return sign
+
+
+def _any_nonzero(v, nl) -> bool:
+    """Whether any of the first ``nl`` lanes of v is nonzero."""
+    for t in range(nl):
+        if v[t] != 0.0:
+            return True
+    return False
+
+
+def reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, kb_src, kb_loc,
+                     kb_ptr, Ckk, Ekk, ckk_sign, X, CE) -> float:
+    """Interval by interval: the Jacobian nonzeros of the interval written into zeroed blocks
+    [Ac | Bc | Zc | -rc] and [Ak | Bk | Zk | -rk | C] (``rhs`` of length 0: zero right-hand sides),
+    the caller's bordering rows restricted to it, the checks C_i = -I and (kinematic elimination)
+    K block = Ckk, the inner solve X_i (:func:`inner_solve`) and the reduced maps
+    CE_i = kb_i[:, mn:mn + c1] - kb_i[:, :mn] X_i (continuity rows, then bordering rows; CE may
+    hold the continuity rows only). With kinematic states, :data:`LANES` intervals at a time
+    (:func:`reduce_intervals_in_lanes`). Returns the sign of prod_i det(Ac_i), 0.0 where the
+    caller must take the numpy path (C_i not -I, a singular block)."""
+    if Ckk.shape[0] > 0:
+        return reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr,
+                                         kb_src, kb_loc, kb_ptr, Ckk, Ekk, ckk_sign, X, CE)
+    N, mn, c1 = X.shape[0], X.shape[1], X.shape[2]
+    n = e0_cols.shape[1]
+    k = c1 - n - 1
+    W = mn + c1
+    A = np.empty((mn, W))
+    K = np.empty((n + k, W + n))
+    P = np.empty((0, mn + c1))
+    SA = np.empty((mn, mn + c1))
+    sign = 1.0
+    for i in range(N):
+        if not load_continuity(i, nz, rhs, extra, q_jac, ein_cols, e0_cols, kb_src, kb_loc, kb_ptr, mn, K):
+            return 0.0
+        si = reduce_interval(i, nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, Ckk, Ekk,
+                             ckk_sign, A, P, SA, X, CE, K)
+        if si == 0.0:
+            return 0.0
+        sign *= si
     return sign
 
 
@@ -301,11 +543,15 @@ def compiled_kernels():
     """(:func:`condensed_solve`, :func:`transfer_matrices`) compiled, their helpers compiled first:
     numba resolves a helper through this module's globals, so each global is rebound to its
     compiled version."""
-    globals()["lu_solve_augmented"] = compile_kernel(_PYTHON["lu_solve_augmented"])
-    for name in ("inner_solve", "reduce_intervals"):
+    for name in ("lu_solve_augmented", "lu_in_lanes", "load_continuity", "load_collocation", "kinematic_block_matches",
+                 "reduced_maps", "inner_solve", "reduce_interval", "_any_nonzero", "reduce_intervals_in_lanes",
+                 "reduce_intervals"):
         globals()[name] = compile_kernel(_PYTHON[name])
     return compile_kernel(_PYTHON["condensed_solve"]), compile_kernel(_PYTHON["transfer_matrices"])
 
 
 #: the plain Python functions, before any rebinding
-_PYTHON = {f.__name__: f for f in (lu_solve_augmented, inner_solve, reduce_intervals, transfer_matrices, condensed_solve)}
+_PYTHON = {f.__name__: f for f in (lu_solve_augmented, lu_in_lanes, load_continuity, load_collocation, kinematic_block_matches,
+                                   reduced_maps, inner_solve, reduce_interval, _any_nonzero, reduce_intervals_in_lanes,
+                                   reduce_intervals,
+                                   transfer_matrices, condensed_solve)}
