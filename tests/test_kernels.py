@@ -53,6 +53,24 @@ def test_intervals_the_lanes_cannot_take_are_reduced_with_pivoting(monkeypatch):
     check_against_sparse_lu(cs, J, np.random.default_rng(3))
 
 
+def test_condensed_solve_of_blocks_too_large_for_the_lanes(monkeypatch):
+    """A 16-DOF embedded brake (32 states): the kinematic elimination applies, but the blocks are
+    too large for the lanes' work arrays, so the intervals are reduced one by one."""
+    from casquealer.periodic.collocation import condensation_kernel as ck
+
+    monkeypatch.setenv("CASQUEALER_KERNELS", "compiled")
+    E = CollocationEquations(cq.BrakeModel.embedded(n=16), 6, 4, param="kx")
+    prob = E.problem()
+    cs = prob.condensed
+    mn, n, k = cs.m * cs.n, cs.n, cs.k
+    W = mn + n + k + 1
+    assert cs._kernel_kinematic[0].shape[0] > 0 and 8 * ck.LANES * (mn * W + (n + k) * (W + n)) > ck.LANES_MAX_BYTES
+    rng = np.random.default_rng(5)
+    x = 1e-2 * rng.standard_normal(cs.ncol)
+    x[E.n_y], x[-1] = 0.05, 8.0
+    check_against_sparse_lu(cs, prob.evaluate(x, E.update_data(x))[1], rng)
+
+
 def test_unpivoted_lanes_flag_a_small_pivot():
     """``lu_in_lanes`` solves each lane as numpy does and flags a lane whose pivot is below the
     threshold (it then needs the pivoted LU)."""

@@ -4,10 +4,10 @@ The same elimination as :meth:`CondensedSolver.solve
 <casquealer.periodic.collocation.condensation.CondensedSolver.solve>` (see its docstring for the
 block names), written as plain loops over the mesh intervals for :func:`casquealer.core.kernels.compile_kernel`:
 
-1. per interval, X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i]: with the kinematic elimination,
-   :data:`LANES` intervals side by side (one SIMD lane each) by an LU with threshold pivoting,
-   an interval that needs row exchanges alone by LU with partial pivoting (the same solution to
-   rounding), without it interval by interval with partial pivoting;
+1. per interval, X_i = Ac_i^{-1} [Bc_i | Zc_i | -rc_i]: with the kinematic elimination (and
+   blocks small enough), :data:`LANES` intervals side by side (one SIMD lane each) by an LU with
+   threshold pivoting, an interval that needs row exchanges alone by LU with partial pivoting (the
+   same solution to rounding); otherwise interval by interval with partial pivoting;
 2. the reduced maps [T_i | G_i | -c_i] = [Bk_i | Zk_i | -rk_i] - Ak_i X_i and the bordering rows
    reduced the same way;
 3. the recursion H_0 = [I, 0], H_{i+1} = [T_i | G_i | -c_i] H_i + [0 | G_i | -c_i] (y_i = H_i [y_0; z; 1]),
@@ -123,6 +123,9 @@ LANES = 16
 #: entry below it in its column (threshold pivoting: element growth at most (1 + 1 / PIVOT_THRESHOLD)
 #: per step); an interval with a smaller pivot is reduced again with partial pivoting
 PIVOT_THRESHOLD = 0.1
+#: the lanes' work arrays stay below this many bytes (in the cache next to the core), else the
+#: intervals are reduced one by one
+LANES_MAX_BYTES = 2 ** 21
 
 
 def load_continuity(i, nz, rhs, extra, q_jac, ein_cols, e0_cols, kb_src, kb_loc, kb_ptr, mn, K) -> bool:
@@ -396,20 +399,22 @@ def reduce_intervals(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, au
     the caller's bordering rows restricted to it, the checks C_i = -I and (kinematic elimination)
     K block = Ckk, the inner solve X_i (:func:`inner_solve`) and the reduced maps
     CE_i = kb_i[:, mn:mn + c1] - kb_i[:, :mn] X_i (continuity rows, then bordering rows; CE may
-    hold the continuity rows only). With kinematic states, :data:`LANES` intervals at a time
-    (:func:`reduce_intervals_in_lanes`). Returns the sign of prod_i det(Ac_i), 0.0 where the
-    caller must take the numpy path (C_i not -I, a singular block)."""
-    if Ckk.shape[0] > 0:
-        return reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr,
-                                         kb_src, kb_loc, kb_ptr, Ckk, Ekk, ckk_sign, X, CE)
+    hold the continuity rows only). With kinematic states and blocks small enough
+    (:data:`LANES_MAX_BYTES`), :data:`LANES` intervals at a time (:func:`reduce_intervals_in_lanes`).
+    Returns the sign of prod_i det(Ac_i), 0.0 where the caller must take the numpy path (C_i not -I,
+    a singular block)."""
     N, mn, c1 = X.shape[0], X.shape[1], X.shape[2]
     n = e0_cols.shape[1]
     k = c1 - n - 1
     W = mn + c1
+    if Ckk.shape[0] > 0 and 8 * LANES * (mn * W + (n + k) * (W + n)) <= LANES_MAX_BYTES:
+        return reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr,
+                                         kb_src, kb_loc, kb_ptr, Ckk, Ekk, ckk_sign, X, CE)
+    mK = Ckk.shape[0]
     A = np.empty((mn, W))
     K = np.empty((n + k, W + n))
-    P = np.empty((0, mn + c1))
-    SA = np.empty((mn, mn + c1))
+    P = np.empty((mK, mn - mK + c1))
+    SA = np.empty((mn - mK, mn - mK + c1))
     sign = 1.0
     for i in range(N):
         if not load_continuity(i, nz, rhs, extra, q_jac, ein_cols, e0_cols, kb_src, kb_loc, kb_ptr, mn, K):
