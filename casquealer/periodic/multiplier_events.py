@@ -25,6 +25,7 @@ with the trivial multiplier's error, so an inaccurate orbit decides only what it
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import numpy as np
@@ -39,29 +40,35 @@ CROSSING_KINDS = {"+1": "branch_point", "-1": "period_doubling", "complex": "nei
 
 
 def floquet_spectrum(result: FloquetResult | None) -> Spectrum | None:
-    """Counts and test functions of one orbit's multipliers (module docstring); None without a result."""
+    """Counts and test functions of one orbit's multipliers (module docstring); None without a result.
+    On Python numbers: an orbit has a handful of multipliers, and numpy's per-call cost would
+    exceed the arithmetic."""
     if result is None:
         return None
-    mu = np.asarray(result.nontrivial, complex)
-    finite = np.isfinite(mu)
-    if not np.all(finite):
-        mu = mu[finite]
-    scale = np.maximum(1.0, np.abs(mu))
-    real = np.abs(mu.imag) <= 1e-10 * scale
-    with np.errstate(divide="ignore"):
-        logabs = np.log(np.abs(mu))
-    pos, neg, cplx = real & (mu.real > 0), real & (mu.real < 0), ~real
-    counts = (int(np.count_nonzero(pos & (logabs > 0))), int(np.count_nonzero(neg & (logabs > 0))),
-              int(np.count_nonzero(cplx & (logabs > 0))))
-
-    def nearest(mask):
-        v = logabs[mask]
-        return float(v[np.argmin(np.abs(v))]) if len(v) else np.nan
-
-    tests = {"+1": nearest(pos), "-1": nearest(neg), "complex": nearest(cplx)}
-    near = bool(np.any(np.abs(logabs) <= result.tol)) if len(mu) else False
-    decidable = bool(np.all(finite)) and len(mu) > 0 and not near
-    return Spectrum(counts, tests, decidable, result)
+    mus = np.asarray(result.nontrivial, complex).tolist()
+    finite = [z for z in mus if math.isfinite(z.real) and math.isfinite(z.imag)]
+    counts = [0, 0, 0]
+    nearest = [math.nan, math.nan, math.nan]  # log|mu| nearest 0 per kind (the first of equals)
+    near = False
+    for z in finite:
+        a = abs(z)
+        logabs = math.log(a) if a > 0 else -math.inf
+        if abs(z.imag) <= 1e-10 * max(1.0, a):
+            if z.real == 0:
+                kind = -1  # mu = 0: of no kind
+            else:
+                kind = 0 if z.real > 0 else 1
+        else:
+            kind = 2
+        if kind >= 0:
+            if logabs > 0:
+                counts[kind] += 1
+            if math.isnan(nearest[kind]) or abs(logabs) < abs(nearest[kind]):
+                nearest[kind] = logabs
+        near = near or abs(logabs) <= result.tol
+    tests = {"+1": nearest[0], "-1": nearest[1], "complex": nearest[2]}
+    decidable = len(finite) == len(mus) and len(finite) > 0 and not near
+    return Spectrum(tuple(counts), tests, decidable, result)
 
 
 class FloquetTests(SpectralTests):
@@ -87,14 +94,16 @@ class FloquetTests(SpectralTests):
         come back (two branch points or period doublings), and the pair leave again -- all
         inside one step with the same counts at both ends (the paper's kx family does this
         between kx = 32.66 and 32.92)."""
-        mu_a, mu_b = (np.asarray(s.payload.nontrivial, complex) for s in (a, b))
-        mu_a, mu_b = mu_a[np.isfinite(mu_a)], mu_b[np.isfinite(mu_b)]
-        if not len(mu_b):
+        mu_a, mu_b = ([z for z in np.asarray(s.payload.nontrivial, complex).tolist()
+                       if math.isfinite(z.real) and math.isfinite(z.imag)] for s in (a, b))
+        if not mu_b:
             return False
-        for m in mu_a[mu_a.imag > 1e-10 * np.maximum(1.0, np.abs(mu_a))]:
-            j = int(np.argmin(np.abs(mu_b - m)))
-            d = min(abs(m - 1), abs(m + 1), abs(mu_b[j] - 1), abs(mu_b[j] + 1))
-            if d < self.NEAR and abs(mu_b[j] - m) > self.MOVE * d:
+        for m in mu_a:
+            if not m.imag > 1e-10 * max(1.0, abs(m)):
+                continue
+            mb = min(mu_b, key=lambda z: abs(z - m))  # the first of equally near ones
+            d = min(abs(m - 1), abs(m + 1), abs(mb - 1), abs(mb + 1))
+            if d < self.NEAR and abs(mb - m) > self.MOVE * d:
                 return True
         return False
 
