@@ -69,6 +69,16 @@ def _load() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
+def _cpu_probe() -> float:
+    """Milliseconds of a fixed pure-Python loop, timed just before a run: the host's speed at that
+    moment (a shared virtual machine can run at half speed without the load average showing it)."""
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(200_000):
+        s += i
+    return 1e3 * (time.perf_counter() - t0)
+
+
 class Casquealer:
     """The model, its Hopf point and the timed casquealer runs (in this process)."""
 
@@ -153,7 +163,8 @@ def _loads(rows: list[dict]) -> str:
 
 def _line(rep: int, what: str, r: dict) -> str:
     load = "/".join(f"{v:.2f}" for v in r["loadavg_before"])
-    return f"rep {rep} {what} {r['points']:4d} points {r['ms_per_point']:7.2f} ms/point  load {load}"
+    return (f"rep {rep} {what} {r['points']:4d} points {r['ms_per_point']:7.2f} ms/point  load {load}"
+            f"  probe {r.get('probe_ms', float('nan')):.1f} ms")
 
 
 def run(ntsts, harmonic_sets, repeat, use_auto, log=print) -> dict:
@@ -170,19 +181,23 @@ def run(ntsts, harmonic_sets, repeat, use_auto, log=print) -> dict:
                   "hb": {str(h): [] for h in harmonic_sets}}
     for rep in range(repeat):
         for n in ntsts:  # A B A' interleaved: casquealer, AUTO, casquealer at equal points
-            r = cqr.collocation(n)
+            p = _cpu_probe()
+            r = dict(cqr.collocation(n), probe_ms=p)
             runs["cq"][n].append(r)
             log(_line(rep, f"NTST {n:3d} casquealer    ", r))
             if auto_dir:
+                p = _cpu_probe()
                 a = auto07p.run_kx(n, DS_MAX, AUTO_POINTS)
-                a["ms_per_point"] = 1e3 * a["wall"] / a["points"]
+                a.update(ms_per_point=1e3 * a["wall"] / a["points"], probe_ms=p)
                 runs["auto"][n].append(a)
                 log(_line(rep, f"NTST {n:3d} AUTO-07p      ", a))
-            r = cqr.collocation(n, k_eq)
+            p = _cpu_probe()
+            r = dict(cqr.collocation(n, k_eq), probe_ms=p)
             runs["cq_eq"][n].append(r)
             log(_line(rep, f"NTST {n:3d} casquealer (=)", r))
         for h in harmonic_sets:
-            r = cqr.hb(h)
+            p = _cpu_probe()
+            r = dict(cqr.hb(h), probe_ms=p)
             runs["hb"][str(h)].append(r)
             log(_line(rep, f"HB {list(h)}", r))
     info["finished"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
@@ -191,6 +206,16 @@ def run(ntsts, harmonic_sets, repeat, use_auto, log=print) -> dict:
 
 def _ratio(a: float, b: float) -> str:
     return f"{a / b:.2f}" if b and math.isfinite(a) and math.isfinite(b) else "-"
+
+
+def _probe_summary(runs: dict) -> str:
+    """One line on the CPU probe times before the runs (:func:`_cpu_probe`): the host's speed."""
+    probes = [r["probe_ms"] for group in runs.values() for rows in group.values() for r in rows if "probe_ms" in r]
+    if not probes:
+        return "CPU probe: not recorded"
+    return (f"CPU probe before each run (a fixed pure-Python loop; the host's speed, which the load average does "
+            f"not show): median {statistics.median(probes):.1f} ms, range {min(probes):.1f}-{max(probes):.1f} ms "
+            f"over {len(probes)} runs")
 
 
 def tables(res: dict) -> str:
@@ -204,7 +229,7 @@ def tables(res: dict) -> str:
              "before each run in the last column, one group per repeat",
              f"- equal points: casquealer with ds_max = {DS_MAX * info['equal_points_factor']:.3g} and relative_step = "
              f"{0.05 * info['equal_points_factor']:.3g} (one factor, calibrated to AUTO's {AUTO_POINTS} points at "
-             f"NTST {ntsts[0] if ntsts else '-'})", ""]
+             f"NTST {ntsts[0] if ntsts else '-'})", f"- {_probe_summary(runs)}", ""]
     if ntsts:
         lines += ["## Collocation, cost per point against NTST (NCOL 4, Floquet multipliers at every point)", "",
                   "| NTST | casquealer points | ms/point | of which continuation + Floquet | Newton it./point | "
