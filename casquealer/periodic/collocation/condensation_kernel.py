@@ -330,40 +330,16 @@ def reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, au
                         for t in range(nl):
                             P[r, c, t] += e * AT[q, mK + c, t]
         # S = [Arr | Z_R] - Ark P
-        for r in range(mR):
-            for c in range(w):
-                for t in range(nl):
-                    S[r, c, t] = AT[mK + r, mK + c, t]
-            for q in range(mK):
-                if _any_nonzero(AT[mK + r, q], nl):
-                    for c in range(w):
-                        for t in range(nl):
-                            S[r, c, t] -= AT[mK + r, q, t] * P[q, c, t]
+        _lanes_minus_product(S, 0, AT, mK, mK, AT, mK, 0, mK, P, 0, mR, w, nl)
         lu_in_lanes(S, mR, nl, ok, sg, f, mx)
         # X = [P_z - P_r X_R; X_R]
-        for r in range(mK):
-            for c in range(c1):
-                for t in range(nl):
-                    XT[r, c, t] = P[r, mR + c, t]
-            for q in range(mR):
-                if _any_nonzero(P[r, q], nl):
-                    for c in range(c1):
-                        for t in range(nl):
-                            XT[r, c, t] -= P[r, q, t] * S[q, mR + c, t]
+        _lanes_minus_product(XT, 0, P, 0, mR, P, 0, 0, mR, S, mR, mK, c1, nl)
         for r in range(mR):
             for c in range(c1):
                 for t in range(nl):
                     XT[mK + r, c, t] = S[r, mR + c, t]
         # the reduced maps CE = K[:, mn:mn + c1] - K[:, :mn] X
-        for r in range(rows):
-            for c in range(c1):
-                for t in range(nl):
-                    CT[r, c, t] = KT[r, mn + c, t]
-            for q in range(mn):
-                if _any_nonzero(KT[r, q], nl):
-                    for c in range(c1):
-                        for t in range(nl):
-                            CT[r, c, t] -= KT[r, q, t] * XT[q, c, t]
+        _lanes_minus_product(CT, 0, KT, 0, mn, KT, 0, 0, mn, XT, 0, rows, c1, nl)
         for t in range(nl):
             i = i0 + t
             if ok[t]:
@@ -382,6 +358,21 @@ def reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, au
                     return 0.0
                 sign *= si
     return sign
+
+
+def _lanes_minus_product(D, d0, C, c0, cc, A, a0, ac, nq, X, xc, nr, nc, nl) -> None:
+    """D[d0 + r, c] = C[c0 + r, cc + c] - sum_q A[a0 + r, ac + q] X[q, xc + c] (r < nr, c < nc,
+    q < nq), lane by lane for the first ``nl`` lanes (the last index of every array); terms whose
+    factor of A vanishes in every lane are skipped (the blocks share their sparsity)."""
+    for r in range(nr):
+        for c in range(nc):
+            for t in range(nl):
+                D[d0 + r, c, t] = C[c0 + r, cc + c, t]
+        for q in range(nq):
+            if _any_nonzero(A[a0 + r, ac + q], nl):
+                for c in range(nc):
+                    for t in range(nl):
+                        D[d0 + r, c, t] -= A[a0 + r, ac + q, t] * X[q, xc + c, t]
 
 
 def _any_nonzero(v, nl) -> bool:
@@ -545,18 +536,16 @@ def condensed_solve(nz, rhs, extra, aug_src, aug_loc, aug_ptr, kb_src, kb_loc, k
 
 
 def compiled_kernels():
-    """(:func:`condensed_solve`, :func:`transfer_matrices`) compiled, their helpers compiled first:
-    numba resolves a helper through this module's globals, so each global is rebound to its
-    compiled version."""
-    for name in ("lu_solve_augmented", "lu_in_lanes", "load_continuity", "load_collocation", "kinematic_block_matches",
-                 "reduced_maps", "inner_solve", "reduce_interval", "_any_nonzero", "reduce_intervals_in_lanes",
-                 "reduce_intervals"):
-        globals()[name] = compile_kernel(_PYTHON[name])
-    return compile_kernel(_PYTHON["condensed_solve"]), compile_kernel(_PYTHON["transfer_matrices"])
+    """(:func:`condensed_solve`, :func:`transfer_matrices`) compiled, every helper too: numba resolves
+    a helper through this module's globals when it compiles a caller (at its first call), so each
+    global is rebound to its compiled version first."""
+    for name, fn in _PYTHON.items():
+        globals()[name] = compile_kernel(fn)
+    return globals()["condensed_solve"], globals()["transfer_matrices"]
 
 
 #: the plain Python functions, before any rebinding
-_PYTHON = {f.__name__: f for f in (lu_solve_augmented, lu_in_lanes, load_continuity, load_collocation, kinematic_block_matches,
-                                   reduced_maps, inner_solve, reduce_interval, _any_nonzero, reduce_intervals_in_lanes,
-                                   reduce_intervals,
+_PYTHON = {f.__name__: f for f in (lu_solve_augmented, inner_solve, load_continuity, load_collocation,
+                                   kinematic_block_matches, reduced_maps, reduce_interval, lu_in_lanes,
+                                   reduce_intervals_in_lanes, _lanes_minus_product, _any_nonzero, reduce_intervals,
                                    transfer_matrices, condensed_solve)}
