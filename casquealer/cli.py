@@ -462,20 +462,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with interrupt.installed():
             return args.func(args)
-    except CasquealerError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"casquealer: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("casquealer: interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # noqa: BLE001 -- a failure of the computation, not of the input
+    except Exception as exc:  # noqa: BLE001 -- a failure of the computation, or of the input
+        if interrupt.requested():  # Ctrl-C turned into another exception on its way (a library that
+            print("casquealer: interrupted", file=sys.stderr)  # catches BaseException, a solver failure)
+            return 130
         if args.debug:
             traceback.print_exc()
+        if isinstance(exc, CasquealerError):
+            print(f"casquealer: error: {exc}", file=sys.stderr)
+            return 2
         print(f"casquealer: failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
               f"(--debug shows the traceback)", file=sys.stderr)
         return 1
+    finally:
+        interrupt.reset()  # answered: a later call in this process (a notebook, a test) starts afresh
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -36,3 +36,27 @@ def test_sigint_at_several_moments(tmp_path, delay):
         assert not report.exists() or "Interrupted" in report.read_text()
     else:  # interrupted before it started (importing): the folder is as it was
         assert report.read_text() == "# an earlier, complete run\n"
+
+
+def test_an_interrupt_another_library_turned_into_an_error_still_ends_the_run_as_interrupted(monkeypatch, capsys,
+                                                                                                tmp_path):
+    """Ctrl-C that lands in code catching BaseException (matplotlib's rc validation at its floor version
+    turns it into "ValueError: ... is not a valid cycler construction") ends the command as interrupted,
+    exit code 130, not as a failure of the computation."""
+    import os
+
+    from casquealer import cli
+    from casquealer.core import interrupt
+
+    def converted(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C during the run
+            time.sleep(1.0)
+        except KeyboardInterrupt as exc:
+            raise ValueError("not a valid cycler construction") from exc
+        return 0
+
+    monkeypatch.setattr(cli, "cmd_reproduce", converted)
+    assert cli.main(["reproduce", "--quick", "--only", "fig02", "--out", str(tmp_path)]) == 130
+    assert "casquealer: interrupted" in capsys.readouterr().err
+    assert not interrupt.requested()  # answered: the library goes on in this process
