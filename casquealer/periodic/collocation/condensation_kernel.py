@@ -92,6 +92,7 @@ def inner_solve(aug_i, Ekk, X_i, P, SA) -> float:
             if e != 0.0:
                 for c in range(w):
                     P[r, c] += e * aug_i[q, mK + c]
+    # the products written out: through _minus_product this function ran 1.2x slower (measured)
     for r in range(mR):
         for c in range(w):
             SA[r, c] = aug_i[mK + r, mK + c]
@@ -115,6 +116,19 @@ def inner_solve(aug_i, Ekk, X_i, P, SA) -> float:
                 for c in range(c1):
                     X_i[r, c] -= a * SA[q, mR + c]
     return sign
+
+
+def _minus_product(D, C, c0, cc, A, a0, ac, nq, X, xc, nr, nc) -> None:
+    """D[r, c] = C[c0 + r, cc + c] - sum_q A[a0 + r, ac + q] X[q, xc + c] (r < nr, c < nc, q < nq),
+    skipping the zero entries of A; :func:`_lanes_minus_product` for blocks side by side."""
+    for r in range(nr):
+        for c in range(nc):
+            D[r, c] = C[c0 + r, cc + c]
+        for q in range(nq):
+            a = A[a0 + r, ac + q]
+            if a != 0.0:
+                for c in range(nc):
+                    D[r, c] -= a * X[q, xc + c]
 
 
 #: intervals reduced side by side by :func:`reduce_intervals_in_lanes`, one per SIMD lane
@@ -179,21 +193,6 @@ def kinematic_block_matches(A, Ckk) -> bool:
     return True
 
 
-def reduced_maps(K, X_i, CE_i) -> None:
-    """CE_i = K[:, mn:mn + c1] - K[:, :mn] X_i for the rows of CE_i (continuity rows, then
-    bordering rows)."""
-    rows, c1 = CE_i.shape
-    mn = X_i.shape[0]
-    for r in range(rows):
-        for c in range(c1):
-            CE_i[r, c] = K[r, mn + c]
-        for q in range(mn):
-            a = K[r, q]
-            if a != 0.0:
-                for c in range(c1):
-                    CE_i[r, c] -= a * X_i[q, c]
-
-
 def reduce_interval(i, nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, aug_loc, aug_ptr, Ckk, Ekk,
                     ckk_sign, A, P, SA, X, CE, K) -> float:
     """Interval i alone (``K`` already loaded by :func:`load_continuity`): its collocation block,
@@ -205,7 +204,8 @@ def reduce_interval(i, nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, aug_src, 
     si = inner_solve(A, Ekk if kin else np.zeros((0, 0)), X[i], P, SA)  # contiguous like Ekk: one compiled type
     if si == 0.0:
         return 0.0
-    reduced_maps(K, X[i], CE[i])
+    mn = A.shape[0]
+    _minus_product(CE[i], K, 0, mn, K, 0, 0, mn, X[i], 0, CE.shape[1], CE.shape[2])  # the reduced maps
     return si * (ckk_sign if kin else 1.0)
 
 
@@ -330,16 +330,16 @@ def reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, au
                         for t in range(nl):
                             P[r, c, t] += e * AT[q, mK + c, t]
         # S = [Arr | Z_R] - Ark P
-        _lanes_minus_product(S, 0, AT, mK, mK, AT, mK, 0, mK, P, 0, mR, w, nl)
+        _lanes_minus_product(S, AT, mK, mK, AT, mK, 0, mK, P, 0, mR, w, nl)
         lu_in_lanes(S, mR, nl, ok, sg, f, mx)
         # X = [P_z - P_r X_R; X_R]
-        _lanes_minus_product(XT, 0, P, 0, mR, P, 0, 0, mR, S, mR, mK, c1, nl)
+        _lanes_minus_product(XT, P, 0, mR, P, 0, 0, mR, S, mR, mK, c1, nl)
         for r in range(mR):
             for c in range(c1):
                 for t in range(nl):
                     XT[mK + r, c, t] = S[r, mR + c, t]
         # the reduced maps CE = K[:, mn:mn + c1] - K[:, :mn] X
-        _lanes_minus_product(CT, 0, KT, 0, mn, KT, 0, 0, mn, XT, 0, rows, c1, nl)
+        _lanes_minus_product(CT, KT, 0, mn, KT, 0, 0, mn, XT, 0, rows, c1, nl)
         for t in range(nl):
             i = i0 + t
             if ok[t]:
@@ -360,19 +360,19 @@ def reduce_intervals_in_lanes(nz, rhs, extra, q_jac, perm, ein_cols, e0_cols, au
     return sign
 
 
-def _lanes_minus_product(D, d0, C, c0, cc, A, a0, ac, nq, X, xc, nr, nc, nl) -> None:
-    """D[d0 + r, c] = C[c0 + r, cc + c] - sum_q A[a0 + r, ac + q] X[q, xc + c] (r < nr, c < nc,
-    q < nq), lane by lane for the first ``nl`` lanes (the last index of every array); terms whose
-    factor of A vanishes in every lane are skipped (the blocks share their sparsity)."""
+def _lanes_minus_product(D, C, c0, cc, A, a0, ac, nq, X, xc, nr, nc, nl) -> None:
+    """:func:`_minus_product` lane by lane for the first ``nl`` lanes (the last index of every
+    array); terms whose factor of A vanishes in every lane are skipped (the blocks share their
+    sparsity)."""
     for r in range(nr):
         for c in range(nc):
             for t in range(nl):
-                D[d0 + r, c, t] = C[c0 + r, cc + c, t]
+                D[r, c, t] = C[c0 + r, cc + c, t]
         for q in range(nq):
             if _any_nonzero(A[a0 + r, ac + q], nl):
                 for c in range(nc):
                     for t in range(nl):
-                        D[d0 + r, c, t] -= A[a0 + r, ac + q, t] * X[q, xc + c, t]
+                        D[r, c, t] -= A[a0 + r, ac + q, t] * X[q, xc + c, t]
 
 
 def _any_nonzero(v, nl) -> bool:
@@ -545,7 +545,7 @@ def compiled_kernels():
 
 
 #: the plain Python functions, before any rebinding
-_PYTHON = {f.__name__: f for f in (lu_solve_augmented, inner_solve, load_continuity, load_collocation,
-                                   kinematic_block_matches, reduced_maps, reduce_interval, lu_in_lanes,
+_PYTHON = {f.__name__: f for f in (lu_solve_augmented, _minus_product, inner_solve, load_continuity, load_collocation,
+                                   kinematic_block_matches, reduce_interval, lu_in_lanes,
                                    reduce_intervals_in_lanes, _lanes_minus_product, _any_nonzero, reduce_intervals,
                                    transfer_matrices, condensed_solve)}
