@@ -101,3 +101,17 @@ def test_collocation_started_from_an_hb_solution(poly):
     br = cq.continue_collocation(poly, "kx", orbit, ntst=30, bounds=(p0 - 1.0, p0 + 1.0), direction="both",
                                  stability=False)
     assert br.param.min() == pytest.approx(p0 - 1.0) and br.param.max() == pytest.approx(p0 + 1.0)
+
+
+def test_branch_amplitudes_are_those_of_each_orbit(kx_col, poly):
+    """The branch's amplitude measures (computed for all points at once) against each point's
+    orbit sampled on its own (the piecewise interpolation of :class:`PeriodicOrbit`) and measured
+    from the samples directly: 2 |DFT_1| / n and half the sampled peak-to-peak range."""
+    br = kx_col
+    for i in range(1, len(br) - 1, max(1, len(br) // 12)):
+        _, Y = br.orbit(i).sample(512)
+        first = 2.0 * np.abs(np.exp(-2j * np.pi * np.arange(512) / 512) @ Y[:, :3]) / 512
+        for j, d in enumerate(br.dofs):
+            assert br.amplitudes["first"][d][i] == pytest.approx(first[j], rel=1e-12, abs=1e-15)
+            half = 0.5 * (Y[:, j].max() - Y[:, j].min())  # the parabola refinement adds at most h^2 y''
+            assert half <= br.amplitudes["peak"][d][i] <= half * (1 + 1e-3)

@@ -151,6 +151,38 @@ def test_branches_agree_between_paths(monkeypatch):
     assert np.max(np.abs(va - vb)) <= 1e-12 * np.max(np.abs(va))
 
 
+def test_mesh_checks_agree_between_paths(monkeypatch):
+    """The per-point mesh checks (error estimate, crowding of the equidistributed mesh, orbit size) as
+    compiled loops and as numpy code, on graded meshes down to intervals of 1e-4 where the estimate's
+    sum cancels to a few digits: the same values, bit for bit, and the same verdicts."""
+    from casquealer.periodic.collocation import mesh as M
+    from casquealer.periodic.collocation.scheme import collocation_table
+
+    rng = np.random.default_rng(7)
+    verdicts = set()
+    for _ in range(300):
+        N, m, n = int(rng.integers(3, 120)), int(rng.integers(2, 7)), int(rng.integers(1, 7))
+        tab = collocation_table(m, "gauss")
+        mesh = np.r_[0.0, np.sort(rng.random(N - 1) ** rng.uniform(0.3, 3.0)), 1.0]
+        if np.any(np.diff(mesh) <= 1e-9):
+            continue
+        t = M.node_times(mesh, tab)
+        Y = np.stack([rng.normal() * np.sin(2 * np.pi * (j + 1) * t + rng.random()) ** int(rng.integers(1, 9))
+                      for j in range(n)], axis=-1)
+        out = {}
+        for path in ("python", "compiled"):
+            monkeypatch.setenv("CASQUEALER_KERNELS", path)
+            target = M.equidistributed_mesh(Y, mesh, tab)
+            crowd = np.bincount(np.searchsorted(mesh, target[1:-1], side="right") - 1, minlength=N).max()
+            out[path] = (M.derivative_estimate(Y, mesh, tab), M.mesh_too_coarse(Y, mesh, tab),
+                         M.largest_node_range(Y.reshape(-1, n)), crowd)
+        (d0, c0, r0, k0), (d1, c1, r1, _) = out["python"], out["compiled"]
+        assert np.array_equal(d0, d1) and c0 == c1 == (k0 >= M.REMESH_CROWDING) and r0 == r1
+        assert r0 == np.ptp(Y.reshape(-1, n), axis=0).max()
+        verdicts.add(c0)
+    assert verdicts == {True, False}
+
+
 def test_kernel_choice_is_validated(monkeypatch):
     monkeypatch.setenv("CASQUEALER_KERNELS", "fastest")
     with pytest.raises(ParameterError, match="CASQUEALER_KERNELS"):

@@ -21,6 +21,7 @@ from scipy.optimize import linear_sum_assignment
 
 import casquealer as cq
 from casquealer.core.matrix_products import (
+    eig_left_right,
     formed_product_eigenvalues,
     partial_products,
     periodic_eigenvalues,
@@ -158,6 +159,29 @@ def test_degenerate_inputs_do_not_raise():
     assert np.all(np.isnan(mu)) and not info.safe
     with pytest.raises(ValueError):
         product_eigenvalues(np.zeros((3, 2, 4)))
+
+
+def test_left_and_right_eigenvectors_and_condition_numbers():
+    """eig_left_right against the defining relations and numpy: M V = V diag(w), U^H M = diag(w) U^H
+    with unit columns, the eigenvalues numpy's, and 1 / |u_j^H v_j| the row norms of V^-1 (the
+    condition numbers the product route's error estimate uses), on random matrices with complex
+    pairs and row scalings over 1e-3 .. 1e3; a Jordan block: a huge condition number, not safe."""
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(1, 10))
+        M = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-3, 3, size=(n, 1))
+        w, V, U = eig_left_right(M)
+        scale = max(1.0, np.abs(M).max())
+        assert np.abs(M @ V - V * w).max() <= 1e-12 * scale
+        assert np.abs(U.conj().T @ M - w[:, None] * U.conj().T).max() <= 1e-12 * scale
+        np.testing.assert_allclose(np.linalg.norm(V, axis=0), 1.0, rtol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(U, axis=0), 1.0, rtol=1e-12)
+        ref = np.linalg.eigvals(M)
+        assert np.abs(np.sort_complex(w) - np.sort_complex(ref)).max() <= 1e-10 * max(1.0, np.abs(ref).max())
+        kappa = 1.0 / np.abs(np.sum(U.conj() * V, axis=0))
+        np.testing.assert_allclose(kappa, np.linalg.norm(np.linalg.inv(V), axis=1), rtol=1e-6)
+    _, info = formed_product_eigenvalues(np.array([[1.0, 1.0], [0.0, 1.0]]), 1.0, 10)
+    assert not info.safe and info.error_estimate.max() > 1e-3
 
 
 # ------------------------------------------------------------------------------------------

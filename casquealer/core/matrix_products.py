@@ -219,33 +219,46 @@ def formed_product_eigenvalues(M: np.ndarray, growth: float, n_factors: int,
     if M.shape != (n, n):
         raise ValueError(f"expected a square matrix, got shape {M.shape}")
     g = float(growth)
-    if not (np.all(np.isfinite(M)) and np.isfinite(g)):
+    if not (math.isfinite(g) and np.isfinite(M).all()):
         mu, info = _failed(n, "product", "the product overflows")
         info.safe, info.growth = False, float("inf")
         return mu, info
     try:
-        w, V = np.linalg.eig(M)  # unit columns
-        W = np.linalg.inv(V)
+        w, V, U = eig_left_right(M)
     except np.linalg.LinAlgError as exc:
         mu, info = _failed(n, "product", f"eig of the product failed ({exc})")
         info.safe, info.growth, info.product = False, g, M
         return mu, info
-    kappa = np.linalg.norm(W, axis=1)  # ||x_j|| ||y_j|| / |y_j^H x_j|, ||x_j|| = 1
-    err = kappa * (n * max(int(n_factors), 1) * _EPS * max(g, 1.0))
     aw = np.abs(w)
+    with np.errstate(divide="ignore"):  # kappa_j = ||x_j|| ||y_j|| / |y_j^H x_j|, unit x_j and y_j
+        err = (n * max(int(n_factors), 1) * _EPS * max(g, 1.0)) / np.abs((U.conj() * V).sum(axis=0))
+        log_abs = np.log(aw)
     worst = float((err / np.maximum(1.0, aw)).max()) if n else 0.0
     safe = g <= PRODUCT_GROWTH_LIMIT and worst <= PRODUCT_ERROR_LIMIT
     message = "" if safe else f"partial products up to {g:.1e}, error estimate {worst:.1e}"
-    if aw.all():
-        log_abs = np.log(aw)
-    else:
-        with np.errstate(divide="ignore"):
-            log_abs = np.log(aw)
     info = ProductEigen("product", log_abs, safe, g, err, product=M, message=message)
-    w = w.astype(complex, copy=False)
     if flow is not None:
-        _attach_alignment(info, V.astype(complex, copy=False), flow, unit=True)
+        _attach_alignment(info, V, flow, unit=True)
     return _sorted(w, info)
+
+
+_GEEV = lapack.get_lapack_funcs(("geev",), (np.zeros((2, 2)),))[0]
+
+
+def eig_left_right(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(eigenvalues w, right eigenvectors V, left eigenvectors U) of a real square M by LAPACK's
+    dgeev, the columns of unit norm: M V = V diag(w), U^H M = diag(w) U^H (a complex pair's vectors
+    from dgeev's packed real and imaginary parts). Raises LinAlgError if dgeev fails."""
+    wr, wi, vl, vr, info = _GEEV(M, compute_vl=1, compute_vr=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgeev failed ({info})")
+    if not wi.any():
+        return wr.astype(complex), vr.astype(complex), vl.astype(complex)
+    unpack = np.eye(len(wr), dtype=complex)  # packed columns -> complex columns (exact: entries 0, 1, +-i)
+    for j in np.flatnonzero(wi > 0).tolist():  # the first of a pair: v_j = vr_j + i vr_{j+1}, v_{j+1} = conj(v_j)
+        unpack[j + 1, j], unpack[j, j + 1], unpack[j + 1, j + 1] = 1j, 1.0, -1j
+    both = np.array((vr, vl)) @ unpack
+    return wr + 1j * wi, both[0], both[1]
 
 
 def periodic_eigenvalues(Ts: np.ndarray, flow: np.ndarray | None = None) -> tuple[np.ndarray, ProductEigen]:
@@ -322,7 +335,7 @@ def _sorted(mu: np.ndarray, info: ProductEigen) -> tuple[np.ndarray, ProductEige
         info.alignment = info.alignment[order]
         info.vectors = info.vectors[:, order]
         if info.trivial_index is not None:
-            info.trivial_index = int(np.flatnonzero(order == info.trivial_index)[0])
+            info.trivial_index = order.tolist().index(info.trivial_index)
     return mu[order], info
 
 

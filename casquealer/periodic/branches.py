@@ -146,8 +146,7 @@ def continue_periodic(model: System, param: str, start: Any, method: Discretisat
             **extra, **plan.meta}
     for st_, x, e in zip(stats, X, eq_list):
         st_["defect"] = e.defect(x)
-    br = assemble_branch(E, param, base, X, stats, special, stop, closed, lambda x: lookup(x).measures(x), meta,
-                         plan.from_hopf, start, returned)
+    br = assemble_branch(E, param, base, X, stats, special, stop, closed, lookup, meta, plan.from_hopf, start, returned)
     if opts.stability:
         attach_stability(br, results, smeta, crossings)
         describe_crossings(br, lambda sp: eq_list[sp.index])
@@ -456,14 +455,14 @@ def vertical_monitor(size: Callable[[np.ndarray], float], param_index: int, ampl
     state: dict = {"p0": None, "s0": None, "warned": False}
 
     def monitor(x, k):
-        p, sz = float(x[param_index]), float(size(x))
+        p = float(x[param_index])
         if state["p0"] is None:
-            state["p0"], state["s0"] = p, sz
+            state["p0"], state["s0"] = p, float(size(x))
             return None
         if abs(p - state["p0"]) > 1e-9 * max(1.0, abs(state["p0"])):
             state["p0"] = None  # it moved: not (or no longer) vertical
             return None
-        growth = sz / max(state["s0"], 1e-300)
+        growth = float(size(x)) / max(state["s0"], 1e-300)
         if growth >= warn_growth and not state["warned"]:
             state["warned"] = True
             warn_user(f"vertical branch: the orbit grows by {growth:.3g}x at the parameter value {p:.10g} -- a "
@@ -564,10 +563,10 @@ def _hopf_points_in(base: System, param: str, bracket: tuple[float, float], omeg
     return hopf_points(base, param, bracket, n=21, y0=y0 if np.any(y0) else None)
 
 
-def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed, measure, meta_extra: dict,
+def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed, equations_of, meta_extra: dict,
                     from_hopf: bool, start, returned: tuple[bool, bool]) -> Branch:
-    """Branch from the merged continuation output of the equations ``E``; ``measure(x) ->
-    (first, peak, strain)``."""
+    """Branch from the merged continuation output of the equations ``E``; ``equations_of(x)``: the
+    equations a point x was computed on (its amplitude measures come from them)."""
     X = np.array(X, float)
     # an end point that is (next to, or just past) the equilibrium becomes the Hopf point it meets;
     # ``returned`` = (first point, last point), see :func:`returned_ends`
@@ -590,13 +589,11 @@ def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed
                                                              "criticality": _criticality(base, param, p_h, params,
                                                                                          start.state, start.omega),
                                                              "note": "branch starts at this Hopf point"}))
-    measure, dofs = measured_dofs(base, measure)
-    amps = {"first": {d: np.empty(len(X)) for d in dofs}, "peak": {d: np.empty(len(X)) for d in dofs}}
-    strain = np.empty(len(X))
-    for i, x in enumerate(X):
-        f, pk, strain[i] = measure(x)
-        for j, d in enumerate(dofs):
-            amps["first"][d][i], amps["peak"][d][i] = f[j], pk[j]
+    measure, dofs = measured_dofs(base, lambda x: equations_of(x).measures(x))
+    first, peak, strain = _measures_of_points(X, equations_of)
+    first, peak = _restricted(base, first), _restricted(base, peak)
+    amps = {"first": {d: first[:, j].copy() for j, d in enumerate(dofs)},
+            "peak": {d: peak[:, j].copy() for j, d in enumerate(dofs)}}
     special = _kept_special_points(special, measure, E.omega, dofs, amps, len(X))
     meta = {"method": E.method.name, "model": base.describe(), "model_record": base.record(),
             "model_class": type(base).__name__, "joints": [j.describe() for j in getattr(base, "joints", [])],
@@ -607,19 +604,49 @@ def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed
     return Branch(param, params, omega, X, amps, strain, clean, special, meta, model=base)
 
 
-def measured_dofs(base: System, measure):
-    """(measure, DOF names) of a branch: the model's ``measured_dofs`` where it names some (a large
-    matrix model: its joints' DOFs), the measure then restricted to them where it gives every DOF."""
+def _measures_of_points(X: np.ndarray, equations_of) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(first, peak, strain) of every point of X, by the ``measures_many`` of the equations each was
+    computed on (the points of one set of equations at once)."""
+    groups: dict = {}
+    for i, x in enumerate(X):
+        e = equations_of(x)
+        groups.setdefault(id(e), (e, []))[1].append(i)
+    parts = {}
+    for e, idx in groups.values():
+        for i, f, pk, s in zip(idx, *e.measures_many(X[idx])):
+            parts[i] = (f, pk, s)
+    if not parts:
+        return np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0)
+    return (np.array([parts[i][0] for i in range(len(X))]), np.array([parts[i][1] for i in range(len(X))]),
+            np.array([parts[i][2] for i in range(len(X))], float))
+
+
+def _dof_restriction(base: System) -> tuple[list[str], list[str], np.ndarray | None]:
+    """(DOF names, measured DOF names, their indices or None when they are all)."""
     names = list(getattr(base, "dof_names", base.state_names))
     keep = list(getattr(base, "measured_dofs", names))
     if keep == names:
-        return measure, names
+        return names, keep, None
     position = {d: i for i, d in enumerate(names)}
-    idx = np.array([position[d] for d in keep], int)
+    return names, keep, np.array([position[d] for d in keep], int)
+
+
+def _restricted(base: System, values: np.ndarray) -> np.ndarray:
+    """Per-DOF measures (..., n) restricted to the model's measured DOFs where they give every DOF."""
+    names, _, idx = _dof_restriction(base)
+    return values[..., idx] if idx is not None and values.shape[-1] == len(names) else values
+
+
+def measured_dofs(base: System, measure):
+    """(measure, DOF names) of a branch: the model's ``measured_dofs`` where it names some (a large
+    matrix model: its joints' DOFs), the measure then restricted to them where it gives every DOF."""
+    _, keep, idx = _dof_restriction(base)
+    if idx is None:
+        return measure, keep
 
     def restricted(x):
         f, pk, strain = measure(x)
-        return (f[idx], pk[idx], strain) if len(f) == len(names) else (f, pk, strain)
+        return _restricted(base, f), _restricted(base, pk), strain
     return restricted, keep
 
 

@@ -106,6 +106,12 @@ class PeriodicEquations:
         """(first-harmonic amplitude per DOF, half peak-to-peak per DOF, u_HB) of x."""
         raise NotImplementedError
 
+    def measures_many(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`measures` of the points X (P, len(x)): arrays (P, n_dof), (P, n_dof), (P,)."""
+        out = [self.measures(x) for x in X]
+        return (np.array([o[0] for o in out]), np.array([o[1] for o in out]),
+                np.array([o[2] for o in out], float))
+
     def data_value(self, x_ref: np.ndarray) -> np.ndarray:
         """The fixed data of the residual with the phase reference x_ref (the previous point)."""
         raise NotImplementedError

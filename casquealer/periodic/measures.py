@@ -23,20 +23,31 @@ def signal_measures(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np.ndar
     u_HB = |a . q_1| / ||q_1|| (paper eq. 6) with q_1 the complex first-harmonic amplitudes
     (NaN without joint direction ``a`` or for a zero orbit).
     """
-    n, d = q.shape
+    first, peak, strain = signal_measures_many(np.asarray(q)[None], a)
+    return first[0], peak[0], float(strain[0])
+
+
+def signal_measures_many(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`signal_measures` of P orbits at once from their samples q (P, n, n_dof): arrays
+    (P, n_dof), (P, n_dof) and (P,)."""
+    P, n, d = q.shape
     Q1 = (2.0 / n) * (_first_harmonic_row(n) @ q)  # DFT_1 alone, not the whole transform
     first = np.abs(Q1)
     # the maxima then the minima of every column: the parabola through the extreme sample and its neighbours
-    k = np.concatenate([np.argmax(q, axis=0), np.argmin(q, axis=0)])
-    cols = np.arange(2 * d) % d
-    y0, y1, y2 = q[(k - 1) % n, cols], q[k, cols], q[(k + 1) % n, cols]
+    k = np.concatenate([np.argmax(q, axis=1), np.argmin(q, axis=1)], axis=1)
+    cols = (np.arange(2 * d) % d)[None, :]
+    rows = np.arange(P)[:, None]
+    y0, y1, y2 = q[rows, (k - 1) % n, cols], q[rows, k, cols], q[rows, (k + 1) % n, cols]
     den = y0 - 2 * y1 + y2
     flat = den == 0
     with np.errstate(divide="ignore", invalid="ignore"):
         ext = np.where(flat, y1, y1 - 0.125 * (y2 - y0) ** 2 / np.where(flat, 1.0, den))
-    peak = 0.5 * (ext[:d] - ext[d:])
-    nrm = np.linalg.norm(Q1)
-    strain = float(abs(a @ Q1) / nrm) if (a is not None and nrm > 0) else float("nan")
+    peak = 0.5 * (ext[:, :d] - ext[:, d:])
+    nrm = np.linalg.norm(Q1, axis=1)
+    strain = np.full(P, np.nan)
+    if a is not None:
+        some = nrm > 0
+        strain[some] = np.abs(Q1[some] @ a) / nrm[some]
     return first, peak, strain
 
 

@@ -59,6 +59,7 @@ from casquealer.periodic.collocation.mesh import (
     adapt_mesh,
     check_mesh,
     interval_defects,
+    largest_node_range,
     mesh_too_coarse,
     node_times,
     nodes_on_mesh,
@@ -74,7 +75,7 @@ from casquealer.periodic.collocation.solve import (
     solve_ipopt_fixed,
 )
 from casquealer.periodic.discretisation import PeriodicEquations
-from casquealer.periodic.measures import N_MEASURE, joint_direction, signal_measures
+from casquealer.periodic.measures import N_MEASURE, joint_direction, signal_measures_many
 from casquealer.periodic.orbit import PeriodicOrbit
 
 
@@ -234,21 +235,44 @@ class CollocationEquations(PeriodicEquations):
         values of ``self.orbit(x).sample(n)[1]`` (the orbit's piecewise interpolation), from one
         product with a cached sparse matrix instead of building the orbit (for amplitude
         measures along a branch)."""
-        key = int(n)
-        cache = self.__dict__.setdefault("_samplers", {})
-        if key not in cache:
-            cache[key] = self._sample_matrix(key)
         x = np.asarray(x, float).ravel()
-        return cache[key] @ x[:self.core.nY].reshape(-1, self.core.n)
+        return self._sampler(n) @ x[:self.core.nY].reshape(-1, self.core.n)
+
+    def _sampler(self, n: int) -> sp.csr_matrix:
+        """The sample matrix of :meth:`_sample_matrix` for n samples, built once."""
+        cache = self.__dict__.setdefault("_samplers", {})
+        if int(n) not in cache:
+            cache[int(n)] = self._sample_matrix(int(n))
+        return cache[int(n)]
 
     def measures(self, x: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """(first-harmonic amplitudes, half peak-to-peak, u_HB) of the orbit x: the displacement
         part (the DOFs of a mechanical model, else every state) of :meth:`samples`."""
 
+        first, peak, strain = self.measures_many(np.asarray(x, float)[None], n)
+        return first[0], peak[0], float(strain[0])
+
+    def measures_many(self, X: np.ndarray, n: int | None = None,
+                      chunk: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`measures` of the orbits X (P, len(x)) on this mesh, ``chunk`` at a time: their
+        samples from one sparse product, the measures from
+        :func:`~casquealer.periodic.measures.signal_measures_many`."""
         ndof = getattr(self.system, "n_dof", self.system.n_states)
         if "_joint_direction" not in self.__dict__:  # at the system's parameters: computed once
             self._joint_direction = joint_direction(self.system)
-        return signal_measures(self.samples(x, n or N_MEASURE)[:, :ndof], self._joint_direction)
+        key, nn = int(n or N_MEASURE), self.core.n
+        S = self._sampler(key)
+        X = np.asarray(X, float).reshape(len(X), -1)
+        parts = []
+        for lo in range(0, len(X), chunk):
+            nodes = X[lo:lo + chunk, :self.core.nY].reshape(-1, self.core.nY // nn, nn)  # (P, rows, n)
+            P, rows = nodes.shape[0], nodes.shape[1]
+            q = (S @ nodes.transpose(1, 0, 2).reshape(rows, P * nn)).reshape(key, P, nn)
+            parts.append(signal_measures_many(np.ascontiguousarray(q[:, :, :ndof].transpose(1, 0, 2)),
+                                              self._joint_direction))
+        if not parts:
+            return np.zeros((0, ndof)), np.zeros((0, ndof)), np.zeros(0)
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))  # type: ignore[return-value]
 
     def _sample_matrix(self, n: int) -> sp.csr_matrix:
         """B with samples = B @ (node values, (N (m+1), n_states)), replicating
@@ -296,8 +320,7 @@ class CollocationEquations(PeriodicEquations):
 
     def orbit_size(self, x: np.ndarray) -> float:
         """The largest peak-to-peak range of any state over the nodes."""
-        Y = np.asarray(x[:self.n_y]).reshape(-1, self.core.n)
-        return float(np.max(Y.max(axis=0) - Y.min(axis=0)))
+        return largest_node_range(np.asarray(x[:self.n_y]).reshape(-1, self.core.n))
 
     def equilibrium_of(self, x: np.ndarray, value: float | None = None) -> np.ndarray:
         """The equilibrium the orbit x surrounds, at the parameter ``value`` (default x's)
@@ -333,8 +356,10 @@ class CollocationEquations(PeriodicEquations):
 
     def shape(self, x: np.ndarray) -> np.ndarray:
         """The node values about their mean (the sign flips onto the half-period-shifted copy)."""
-        Y = np.asarray(x[:self.n_y]).reshape(-1, self.core.n)
-        return (Y - Y.mean(axis=0)).ravel()
+        Y = np.asarray(x[:self.n_y], float).reshape(-1, self.core.n)
+        if "_mean_row" not in self.__dict__:
+            self._mean_row = np.full(len(Y), 1.0 / len(Y))
+        return (Y - self._mean_row @ Y).ravel()  # the mean as one matrix-vector product
 
     #: the collocation residual is smooth (non-smooth joints are smoothed first)
     smooth_residual = True

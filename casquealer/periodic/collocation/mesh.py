@@ -15,7 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from casquealer.core.errors import ParameterError
+from casquealer.core.kernels import compiled_kernels
 from casquealer.core.system import System
+from casquealer.periodic.collocation import mesh_kernel
 from casquealer.periodic.collocation.scheme import CollocationTable, collocation_table
 from casquealer.periodic.orbit import PeriodicOrbit
 
@@ -98,10 +100,19 @@ def derivative_estimate(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) 
     """|y^{(m+1)}| per interval (N,), from the jumps of the piecewise-constant m-th derivative
     P_i = sum_k Y_{i,k} l_k^{(m)} / h_i^m of the collocation polynomials between neighbouring
     intervals: |P_{i+1} - P_i|_inf / ((h_i + h_{i+1}) / 2) at mesh point i+1 (periodically),
-    averaged to the intervals (as AUTO estimates it)."""
+    averaged to the intervals (as AUTO estimates it). Compiled loops where the kernels are
+    (:func:`~casquealer.periodic.collocation.mesh_kernel.derivative_estimate`)."""
+    if compiled_kernels():
+        return compiled_mesh_kernels()[0](_contiguous(Y), _contiguous(mesh), tab.dm, np.empty(Y.shape[0]))
     m = tab.ncol
     h = mesh[1:] - mesh[:-1]
-    P = np.matmul(tab.dm, Y) / (h ** m)[:, None]
+    hm = h.copy()  # h^m and sum_k in the kernel's order: the sum cancels heavily on short intervals
+    for _ in range(m - 1):
+        hm *= h
+    P = tab.dm[0] * Y[:, 0, :]
+    for k in range(1, m + 1):
+        P += tab.dm[k] * Y[:, k, :]
+    P /= hm[:, None]
     D = np.empty_like(P)  # P_{i+1} - P_i, periodically
     np.subtract(P[1:], P[:-1], out=D[:-1])
     np.subtract(P[0], P[-1], out=D[-1])
@@ -113,6 +124,27 @@ def derivative_estimate(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) 
     np.add(jump[1:], jump[:-1], out=out[1:])
     out[0] = jump[0] + jump[-1]
     return 0.5 * out
+
+
+_MESH_KERNELS: list = []
+
+
+def compiled_mesh_kernels() -> tuple:
+    """(derivative_estimate, crowding, largest_range) of :mod:`.mesh_kernel`, compiled once."""
+    if not _MESH_KERNELS:
+        _MESH_KERNELS.append(mesh_kernel.compiled())
+    return _MESH_KERNELS[0]
+
+
+def _contiguous(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def largest_node_range(Y: np.ndarray) -> float:
+    """max over the states of the peak-to-peak range of the node values Y (K, n)."""
+    if compiled_kernels():
+        return float(compiled_mesh_kernels()[2](_contiguous(Y)))
+    return float(np.max(Y.max(axis=0) - Y.min(axis=0)))
 
 
 def interval_defects(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) -> np.ndarray:
@@ -142,7 +174,10 @@ REMESH_CROWDING = 3
 def mesh_too_coarse(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) -> bool:
     """Whether the mesh is too coarse for the node values Y (N, m+1, n): the mesh that
     equidistributes their error estimate (:func:`equidistributed_mesh`, as AUTO-07p adapts) puts
-    :data:`REMESH_CROWDING` or more of its points into one interval of ``mesh``."""
+    :data:`REMESH_CROWDING` or more of its points into one interval of ``mesh`` (compiled loops
+    where the kernels are: :func:`~casquealer.periodic.collocation.mesh_kernel.crowding`)."""
+    if compiled_kernels():
+        return bool(compiled_mesh_kernels()[1](_contiguous(Y), _contiguous(mesh), tab.dm, Y.shape[0]) >= REMESH_CROWDING)
     target = equidistributed_mesh(Y, mesh, tab)
     counts = np.bincount(np.searchsorted(mesh, target[1:-1], side="right") - 1, minlength=len(mesh) - 1)
     return bool(counts.max() >= REMESH_CROWDING)
