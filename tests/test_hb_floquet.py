@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import casquealer as cq
+from casquealer.periodic.collocation.equations import CollocationEquations
 from casquealer.periodic.hb.equations import HBEquations
 from casquealer.periodic.hb.stability import hb_floquet
 
@@ -60,3 +61,44 @@ def test_truncation_error_shows_in_trivial_multiplier(poly, branch9):
     assert b1.meta["hill_disagreements"] == []
 
 
+
+
+def test_refinement_gives_up_where_no_orbit_is_near(poly, monkeypatch):
+    """Near the HB {1} fold (kx about 7.002, where HB {1} strays from the true family) Newton from
+    the HB orbit wanders; the refinement stops after REFINE_MAX_RISES rises of the residual instead
+    of running to REFINE_MAX_ITER, and where it converges it finds the orbit an unlimited Newton
+    finds (to 1e-9), so that no verdict changes."""
+    from casquealer.periodic.collocation import solve as collocation_solve
+    from casquealer.periodic.hb import stability as S
+
+    hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
+    b1 = cq.continue_hb(poly, "kx", start=hp, harmonics=[1], bounds=(3.0, 40.0), stability=False)
+    runs = []
+    real = collocation_solve.newton
+
+    def counting(*a, **k):
+        out = real(*a, **k)
+        runs.append(out[1])
+        return out
+    gave_up = converged = 0
+    for i in range(60, 120, 4):
+        x = b1.x[i]
+        m = poly.with_params(kx=float(x[-1]))
+        hb = b1.equations(None, m)
+        monkeypatch.setattr(collocation_solve, "newton", counting)
+        try:
+            orbit = S._refinement_solve(m, hb.orbit(x), 20, None)
+        except cq.ConvergenceError:
+            orbit = None
+        monkeypatch.setattr(collocation_solve, "newton", real)
+        if orbit is None:
+            st = runs[-1]
+            rises = sum(b > a for a, b in zip(st["residual_history"], st["residual_history"][1:]))
+            gave_up += 1
+            assert rises == S.REFINE_MAX_RISES and st["iterations"] < S.REFINE_MAX_ITER
+            continue
+        converged += 1
+        ref = CollocationEquations(m, 20, 4).solve(hb.orbit(x), max_iter=40)
+        assert abs(orbit.period - ref.period) <= 1e-9 * ref.period
+        assert np.max(np.abs(orbit.y - ref.y)) <= 1e-9 * np.max(np.abs(ref.y))
+    assert gave_up and converged

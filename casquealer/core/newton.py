@@ -32,7 +32,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
            max_iter: int = 20, step_tol: float | None = 1e-12,
            solve: Callable[[Any, np.ndarray], np.ndarray] | None = None, *, backtrack: bool = False,
            diverge_factor: float = 1e2, diverge_floor: float = 0.0, diverge_after: int = 3,
-           ) -> tuple[np.ndarray, dict, Any]:
+           max_rises: int | None = None) -> tuple[np.ndarray, dict, Any]:
     """Newton's method on a square system.
 
     Parameters
@@ -55,6 +55,9 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
     diverge_factor, diverge_floor, diverge_after : float, float, int
         Stop (not converged) when, from iteration ``diverge_after`` on,
         |r|_inf > diverge_factor * max(|r_0|_inf, diverge_floor).
+    max_rises : int or None
+        Stop (not converged) when |r|_inf has grown from one iteration to the next this many
+        times: no longer in Newton's region of convergence (None: no such limit).
 
     Returns
     -------
@@ -102,6 +105,9 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
         converged = norms[-1] <= tol or (small and norms[-1] <= 1e3 * tol)
         if not converged and it >= diverge_after and norms[-1] > diverge_factor * max(norms[0], diverge_floor):
             reason = "Newton diverged"
+            break
+        if not converged and max_rises is not None and sum(b > a for a, b in zip(norms, norms[1:])) >= max_rises:
+            reason = f"the residual grew {max_rises} times: outside Newton's region of convergence"
             break
     stats = {"solver": "newton", "iterations": it, "linear_solves": n_solves, "residual": norms[-1],
              "residual_history": norms, "converged": bool(converged), "reason": "" if converged else reason,

@@ -461,7 +461,8 @@ class CollocationEquations(PeriodicEquations):
 
     # -- fixed-parameter solve -------------------------------------------------------------------
     def solve(self, guess: PeriodicOrbit, solver: str = DEFAULT_SOLVER, tol: float = 1e-10, max_iter: int = 30,
-              reference: PeriodicOrbit | None = None, trivial_tol: float = 1e-6) -> PeriodicOrbit:
+              reference: PeriodicOrbit | None = None, trivial_tol: float = 1e-6, *, step_tol: float | None = None,
+              max_rises: int | None = None) -> PeriodicOrbit:
         """Solve the collocation equations at the system's fixed parameters.
 
         Parameters
@@ -476,6 +477,10 @@ class CollocationEquations(PeriodicEquations):
         trivial_tol : float
             A solution whose largest peak-to-peak range of any state is below
             ``trivial_tol * max(1, |mean|_inf)`` is a collapsed (equilibrium) solution and raises.
+        step_tol, max_rises : float or None, int or None
+            Newton only: also converged when the update is below ``step_tol`` (1 + |x|_inf) with
+            |F|_inf <= 1e3 tol (the residual at its rounding floor); stopped when the residual has
+            grown ``max_rises`` times (:func:`~casquealer.core.newton.newton`). Default: neither.
 
         Raises
         ------
@@ -491,7 +496,7 @@ class CollocationEquations(PeriodicEquations):
         data = np.r_[Yref.ravel(), self.system.param_vector(), np.diff(self.mesh)]
         if solver == "newton":
             asm = self.core.assembler(self.system, "fixed")
-            x, st = newton_collocation(asm, x0, data, tol, max_iter, asm.condensed)
+            x, st = newton_collocation(asm, x0, data, tol, max_iter, asm.condensed, step_tol, max_rises)
         else:
             x, st = solve_ipopt_fixed(self.core, x0, data, tol, max(max_iter, 100))
         label = f"collocation ({st['solver']}, ntst={self.ntst}, ncol={self.ncol})"

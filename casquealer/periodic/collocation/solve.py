@@ -36,14 +36,16 @@ def _linear_solve(ev: BufferEvaluator, cs: "CondensedSolver | None", Jnz: np.nda
 
 
 def newton_collocation(ev, x0: np.ndarray, data: np.ndarray, tol: float, max_iter: int,
-                       cs: "CondensedSolver | None" = None):
+                       cs: "CondensedSolver | None" = None, step_tol: float | None = None,
+                       max_rises: int | None = None):
     """Newton on the fixed-parameter collocation equations ``ev(x, data) -> [r, Jacobian nonzeros]``
     with the condensed solver (:func:`casquealer.core.newton.newton` with its blow-up guard:
     full steps, halved only when the residual explodes -- a line search on |F| pulls the iterates
     towards the always-present trivial solution Y = const and makes starts from moderate guesses
-    collapse onto it)."""
-    x, st, _ = newton(lambda z: ev(z, data), x0, tol, max_iter, None, lambda J, b: _linear_solve(ev, cs, J, b),
-                      backtrack=True, diverge_factor=1e8, diverge_floor=1.0, diverge_after=1)
+    collapse onto it); ``step_tol`` and ``max_rises`` as for :func:`~casquealer.core.newton.newton`
+    (default: the residual test alone, no limit on rises)."""
+    x, st, _ = newton(lambda z: ev(z, data), x0, tol, max_iter, step_tol, lambda J, b: _linear_solve(ev, cs, J, b),
+                      backtrack=True, diverge_factor=1e8, diverge_floor=1.0, diverge_after=1, max_rises=max_rises)
     return x, st
 
 

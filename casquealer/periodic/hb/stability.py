@@ -18,6 +18,7 @@ from casquealer.core.system import System
 from casquealer.models.joints.elasto_slip import slider_positions
 from casquealer.models.mechanical import MechanicalModel
 from casquealer.periodic.branches import attach_stability, on_equilibrium
+from casquealer.periodic.collocation.equations import CollocationEquations
 from casquealer.periodic.collocation.mesh import equidistributed_mesh, mesh_too_coarse, orbit_nodes
 from casquealer.periodic.floquet import FloquetResult, max_nontrivial_abs
 from casquealer.periodic.hb.equations import HBEquations
@@ -31,7 +32,7 @@ from casquealer.periodic.hb.monodromy import (
     orbit_jacobians,
 )
 from casquealer.periodic.monodromy import floquet_multipliers
-from casquealer.periodic.orbit_solver import periodic_orbit
+from casquealer.periodic.orbit import PeriodicOrbit
 from casquealer.periodic.shooting.event_orbit import event_driven_orbit
 
 #: collocation intervals of the orbit that decides an HB point its own multipliers cannot, tried in
@@ -41,6 +42,13 @@ REFINE_NTST = (20, 40)
 #: Newton iterations allowed to a refinement (from a converging HB start about 4; where the HB branch
 #: strays from the true one, e.g. past the true fold, there is no orbit to converge to)
 REFINE_MAX_ITER = 12
+#: rises of the refinement's residual after which no orbit is taken to be near the HB orbit (where the
+#: HB branch strays from the true one the iterates wander, 4.8e-3 -> 2.5e-2 -> 1.3e-2 -> 1.6e-1 ...,
+#: while from a converging start the residual falls at every iteration)
+REFINE_MAX_RISES = 2
+#: the refinement's step test: converged when the Newton update is below this (1 + |x|) and the
+#: residual within 1e3 of the tolerance (a large orbit's residual floor is near 1e-10)
+REFINE_STEP_TOL = 1e-12
 #: Gauss monodromy error estimate above which the multipliers are not trusted
 GAUSS_TRUST = 1e-6
 
@@ -208,11 +216,10 @@ def _refined_floquet(hb: HBEquations, model: MechanicalModel, x: np.ndarray, own
     fl = None
     for ntst in REFINE_NTST:
         try:
-            orbit = periodic_orbit(model, hb.orbit(x), ntst=ntst, max_iter=REFINE_MAX_ITER)
+            orbit = _refinement_solve(model, hb.orbit(x), ntst, None)
             nodes = orbit_nodes(orbit)
             if mesh_too_coarse(*nodes):
-                orbit = periodic_orbit(model, orbit, ntst=ntst, mesh=equidistributed_mesh(*nodes),
-                                       max_iter=REFINE_MAX_ITER)
+                orbit = _refinement_solve(model, orbit, ntst, equidistributed_mesh(*nodes))
             fl = floquet_multipliers(orbit)
         except CasquealerError:
             break
@@ -222,6 +229,14 @@ def _refined_floquet(hb: HBEquations, model: MechanicalModel, x: np.ndarray, own
         if not fl.marginal:
             break
     return fl
+
+
+def _refinement_solve(model: MechanicalModel, guess, ntst: int, mesh) -> "PeriodicOrbit":
+    """The collocation orbit (NCOL 4) at the model's parameters from ``guess``, Newton with the
+    refinement's limits (:data:`REFINE_MAX_ITER`, :data:`REFINE_MAX_RISES`, :data:`REFINE_STEP_TOL`)
+    and :func:`~casquealer.periodic.orbit_solver.periodic_orbit`'s tolerance."""
+    return CollocationEquations(model, ntst, 4, mesh=mesh).solve(guess, max_iter=REFINE_MAX_ITER,
+                                                                 step_tol=REFINE_STEP_TOL, max_rises=REFINE_MAX_RISES)
 
 
 def hb_stability_meta(results: Sequence, n_states: int, elapsed: float, nonsmooth: bool) -> dict:
