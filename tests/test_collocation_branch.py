@@ -115,3 +115,28 @@ def test_branch_amplitudes_are_those_of_each_orbit(kx_col, poly):
             assert br.amplitudes["first"][d][i] == pytest.approx(first[j], rel=1e-12, abs=1e-15)
             half = 0.5 * (Y[:, j].max() - Y[:, j].min())  # the parabola refinement adds at most h^2 y''
             assert half <= br.amplitudes["peak"][d][i] <= half * (1 + 1e-3)
+
+
+def test_returned_monitor_compares_points_on_one_mesh(kx_col, poly):
+    """The same orbit on a uniform mesh and on a strongly re-adapted one (15 of 20 intervals in the
+    first fifth of the period): their node-value deviations point against each other, which once
+    stopped a smoothed-joint isola as 'returned to the equilibrium' after a re-adaptation. The
+    monitor restarts its comparison on the new mesh, so the same orbit passes, and an orbit turned
+    against it on that mesh (the half-period mirror image through the mean) is still caught."""
+    from casquealer.periodic.branches import returned_monitor
+    from casquealer.periodic.collocation.equations import CollocationEquations
+
+    i = len(kx_col) // 2
+    m = poly.with_params(kx=float(kx_col.param[i]))
+    orbit = kx_col.orbit(i)
+    uniform = CollocationEquations(m, 30, 4, param="kx")
+    graded = CollocationEquations(m, 30, 4, param="kx", mesh=np.r_[np.linspace(0, 0.2, 23)[:-1], np.linspace(0.2, 1, 9)])
+    xa, xb = (np.r_[E.nodes_of(orbit).ravel(), orbit.period, kx_col.param[i]] for E in (uniform, graded))
+    assert np.dot(uniform.deviation_weights() * uniform.deviation(xb), uniform.deviation(xa)) < 0
+    monitor = returned_monitor(uniform.deviation, uniform.deviation_weights(), None, uniform.max_abs)()
+    assert monitor(xa, 1) is None
+    monitor.new_segment(graded, xb)
+    assert monitor(xb, 2) is None
+    Y = xb[:graded.n_y].reshape(-1, m.n_states)
+    mirror = np.r_[(2 * Y.mean(axis=0) - Y).ravel(), xb[graded.n_y:]]
+    assert monitor(mirror, 3) == "returned to the equilibrium (Hopf point)"

@@ -245,6 +245,9 @@ class _SegmentedRun:
         X, stats, datas, eqs, special, spcols = [], [], [], [], [], {}
         stop, closed, first_segment, failed, previous = "max_steps", False, True, 0, None
         while True:
+            if not first_segment:  # the monitors that compare points restart on the new equations
+                for m in made:
+                    getattr(m, "new_segment", lambda *_: None)(E, x_start)
             problem = E.problem()
             w = E.weights(self.pw)
             rescale = solution_scaled(w, problem.orbit_size or len(w) - 2, E.max_abs, self.reference)
@@ -385,13 +388,19 @@ def returned_monitor(deviation: Callable[[np.ndarray], np.ndarray], weights: np.
     """Monitor factory: stop when the branch has gone through the equilibrium -- the orbit's
     deviation from the equilibrium turns against the previous point's (beyond a Hopf point lies
     the half-period-shifted copy of the same branch), or the orbit has shrunk onto it (its size
-    below 1e-6 of the largest on the branch and falling) -- or exceeds an amplitude bound."""
+    below 1e-6 of the largest on the branch and falling) -- or exceeds an amplitude bound.
+
+    The deviations compared are those of one discretisation: when the branch goes on with other
+    equations (a re-adapted collocation mesh, whose nodes sit at other times of the period), the
+    monitor's ``new_segment(E, x_start)`` restarts the comparison from the carried-over start on E
+    (node values on two meshes are not comparable: after a large re-adaptation their scalar product
+    can be negative for the same orbit)."""
     def make():
-        state = {"prev": None, "max": 0.0, "last": None}
+        state = {"prev": None, "max": 0.0, "last": None, "deviation": deviation, "weights": weights}
 
         def monitor(x, k):
-            d = deviation(x)
-            if state["prev"] is not None and np.dot(weights * d, state["prev"]) < 0:
+            d = state["deviation"](x)
+            if state["prev"] is not None and np.dot(state["weights"] * d, state["prev"]) < 0:
                 return "returned to the equilibrium (Hopf point)"
             state["prev"] = d
             if size is not None:
@@ -403,6 +412,11 @@ def returned_monitor(deviation: Callable[[np.ndarray], np.ndarray], weights: np.
             if amplitude_bound is not None and max_coef(x) > amplitude_bound:
                 return f"amplitude above {amplitude_bound:g}"
             return None
+
+        def new_segment(E, x_start):
+            state["deviation"], state["weights"] = E.deviation, E.deviation_weights()
+            state["prev"] = E.deviation(x_start)
+        monitor.new_segment = new_segment  # type: ignore[attr-defined]
         return monitor
     return make
 
@@ -592,8 +606,8 @@ def assemble_branch(E, param: str, base: System, X, stats, special, stop, closed
     measure, dofs = measured_dofs(base, lambda x: equations_of(x).measures(x))
     first, peak, strain = _measures_of_points(X, equations_of)
     first, peak = _restricted(base, first), _restricted(base, peak)
-    amps = {"first": {d: first[:, j].copy() for j, d in enumerate(dofs)},
-            "peak": {d: peak[:, j].copy() for j, d in enumerate(dofs)}}
+    amps = {"first": {d: first[:, j].copy() if len(X) else np.empty(0) for j, d in enumerate(dofs)},
+            "peak": {d: peak[:, j].copy() if len(X) else np.empty(0) for j, d in enumerate(dofs)}}
     special = _kept_special_points(special, measure, E.omega, dofs, amps, len(X))
     meta = {"method": E.method.name, "model": base.describe(), "model_record": base.record(),
             "model_class": type(base).__name__, "joints": [j.describe() for j in getattr(base, "joints", [])],
