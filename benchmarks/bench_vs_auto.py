@@ -59,10 +59,12 @@ SINGLE_CORE = 1
 
 
 def collocation_path() -> str:
-    """Which path casquealer's collocation kernels run on (:func:`casquealer.core.kernels.kernel_path`)."""
+    """Which path casquealer's collocation kernels run on (:func:`casquealer.core.kernels.kernel_path`)
+    and how its point functions are evaluated (:func:`casquealer.core.evaluation.point_function_path`)."""
+    from casquealer.core.evaluation import point_function_path
     from casquealer.core.kernels import kernel_path
 
-    return kernel_path()
+    return f"{kernel_path()}; point functions: {point_function_path()}"
 
 
 def _load() -> list[float]:

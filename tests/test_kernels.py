@@ -183,6 +183,42 @@ def test_mesh_checks_agree_between_paths(monkeypatch):
     assert verdicts == {True, False}
 
 
+def test_point_functions_compiled_to_c_give_casadis_results(monkeypatch, tmp_path):
+    """The collocation point function (f, df/dy, df/dkx of the brake model at K points) compiled with
+    the C compiler (the default where one works) against CasADi's virtual machine: the same outputs
+    bit for bit, the library built once into the cache folder and loaded from it the next time; with
+    no compiler, or CASQUEALER_JIT=0, the virtual machine runs, and says so."""
+    import casadi as ca
+
+    from casquealer.core import evaluation
+
+    if evaluation.c_compiler() is None:
+        pytest.skip("no C compiler on this machine")
+    monkeypatch.setenv("CASQUEALER_CACHE_DIR", str(tmp_path))
+    m = cq.BrakeModel.paper("polynomial")
+    f = m.rhs_expr
+    outs = [f, ca.jacobian(f, m.y).nz[:], ca.densify(ca.jacobian(f, m.p[m.param_index("kx")]))]
+    K = 24
+    rng = np.random.default_rng(5)
+    args = [rng.normal(size=(m.n_states, K)), m.param_vector()]
+    vm = ca.Function("point", [m.y, m.p], outs).map(K)
+    compiled = evaluation.jit_map(m.y, m.p, outs, K)
+    assert compiled is not None and "compiled C" in evaluation.point_function_path()
+    for a, b in zip(vm(*args), compiled(*args)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    libs = list((tmp_path / "point_functions").glob("cq_*.so"))
+    assert len(libs) == 1
+    stamp = libs[0].stat().st_mtime_ns
+    assert evaluation.jit_map(m.y, m.p, outs, K) is not None and libs[0].stat().st_mtime_ns == stamp  # not rebuilt
+    prob = CollocationEquations(cq.BrakeModel.paper("polynomial"), 11, 4, param="kx").problem()
+    assert prob.condensed is not None and prob._asm.pe.jit  # the branches' evaluations use it
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    assert evaluation.jit_map(m.y, m.p, outs, K) is None and "no C compiler" in evaluation.point_function_path()
+    monkeypatch.delenv("CC")
+    monkeypatch.setenv("CASQUEALER_JIT", "0")
+    assert not evaluation.jit_requested() and "CASQUEALER_JIT=0" in evaluation.point_function_path()
+
+
 def test_kernel_choice_is_validated(monkeypatch):
     monkeypatch.setenv("CASQUEALER_KERNELS", "fastest")
     with pytest.raises(ParameterError, match="CASQUEALER_KERNELS"):

@@ -1,11 +1,13 @@
 """Fast evaluation of CasADi functions: the buffer API into preallocated numpy arrays, and
-optional JIT compilation of a point function with the system C compiler.
+compilation of point functions with the system C compiler.
 
 :class:`BufferEvaluator` calls a ``casadi.Function`` through ``Function.buffer()``: inputs and
 outputs are numpy arrays bound once, so an evaluation converts nothing (sparse outputs are their
-nonzeros in CSC order). :func:`jit_map` compiles a function by CasADi's JIT (``compiler="shell"``)
-and maps it serially over K points; it is opt-in (``CASQUEALER_JIT=1``, :func:`jit_requested`)
-because it needs a working C compiler at run time. Measurements: ``benchmarks/README.md``.
+nonzeros in CSC order). :func:`jit_map` generates C for a point function mapped over K points,
+compiles it with the system C compiler (cached on disk by the hash of its source) and loads it as
+a CasADi external: the default where a compiler works (``CASQUEALER_JIT=0`` keeps CasADi's virtual
+machine, :func:`jit_requested`), with the same results bit for bit. Measurements:
+``benchmarks/README.md``.
 """
 
 from __future__ import annotations
@@ -46,31 +48,76 @@ class BufferEvaluator:
         return sp.csc_matrix((nz, np.asarray(s.row()), np.asarray(s.colind())), shape=(s.size1(), s.size2()))
 
 
+#: compiler flags of the point functions (no FMA contraction: the results stay those of CasADi's VM)
+C_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
+
+
 def jit_requested() -> bool:
-    """Opt-in JIT compilation of the point function: environment variable CASQUEALER_JIT=1."""
-    return os.environ.get("CASQUEALER_JIT", "").strip().lower() not in ("", "0", "false", "no")
+    """Whether point functions are compiled to C (:func:`jit_map`): environment variable
+    ``CASQUEALER_JIT`` unset, ``auto`` or ``1`` (compiled where a C compiler works, the default),
+    ``0`` (never: CasADi's virtual machine)."""
+    return os.environ.get("CASQUEALER_JIT", "auto").strip().lower() not in ("0", "false", "no", "off")
+
+
+def jit_cache_dir() -> str:
+    """Where compiled point functions are kept: ``$CASQUEALER_CACHE_DIR`` or ``~/.cache/casquealer``,
+    subfolder ``point_functions`` (one shared library per generated source, named by its hash)."""
+    root = os.environ.get("CASQUEALER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "casquealer")
+    return os.path.join(root, "point_functions")
+
+
+def c_compiler() -> str | None:
+    """The C compiler of :func:`jit_map`: ``$CC`` or ``cc`` on the PATH (None: none found)."""
+    import shutil
+
+    return shutil.which(os.environ.get("CC", "cc"))
+
+
+def point_function_path() -> str:
+    """A one-line description of how point functions are evaluated, for benchmark and report output."""
+    if not jit_requested():
+        return "CasADi virtual machine (CASQUEALER_JIT=0)"
+    cc = c_compiler()
+    return f"compiled C ({os.path.basename(cc)} {' '.join(C_FLAGS[:2])})" if cc else "CasADi virtual machine (no C compiler)"
 
 
 def jit_map(y, p, outs, K: int) -> ca.Function | None:
-    """The point function compiled by CasADi's JIT (system C compiler, in a private temporary
-    directory, removed after loading) and mapped serially over K points; None if anything fails
-    (no compiler, ...), and the caller falls back to the interpreted function. The results are
-    bitwise those of the interpreted function. Opt-in because it needs a working compiler at run
-    time (its cost and gain: ``benchmarks/README.md``).
-    """
-    import shutil
+    """The point function (y, p) -> outs mapped serially over K points, as C code compiled by the
+    system C compiler (:data:`C_FLAGS`) and loaded as a CasADi external; None where that fails (no
+    compiler, no writable folder, code CasADi cannot generate), and the caller keeps the function
+    on CasADi's virtual machine. The shared library is kept in :func:`jit_cache_dir` under the hash
+    of its source, compiler and flags, so each model structure is compiled once per machine; it is
+    used only if it gives bitwise the interpreted function's outputs at a random point (checked at
+    every load). Cost and gain: ``benchmarks/README.md``."""
+    import hashlib
+    import subprocess
     import tempfile
 
-    d = tempfile.mkdtemp(prefix="casquealer_jit_")
-    try:
-        g = ca.Function("cq_point", [y, p], outs,
-                        {"jit": True, "compiler": "shell", "jit_name": "cq_point", "jit_temp_suffix": True,
-                         "jit_cleanup": False, "jit_options": {"flags": ["-O2"], "verbose": False, "cleanup": False,
-                                                               "directory": d + os.sep}})
-        f = g.map("colloc_points", "serial", K, [1], [])
-        f(np.zeros((y.numel(), K)), np.zeros(p.numel()))  # load it now, while the files exist
-        return f
-    except Exception:  # pragma: no cover - depends on the machine's compiler
+    cc = c_compiler()
+    if cc is None:
         return None
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
+    try:
+        g = ca.Function("cq_point", [y, p], outs)
+        f = g.map("cq_points", "serial", K, [1], [])
+        cg = ca.CodeGenerator("cq_points.c", {"with_header": False})
+        cg.add(f)
+        code = cg.dump()
+        key = hashlib.sha256("\n".join([code, cc, *C_FLAGS, str(getattr(ca, "__version__", ""))]).encode()).hexdigest()[:24]
+        folder = jit_cache_dir()
+        os.makedirs(folder, exist_ok=True)
+        lib = os.path.join(folder, f"cq_{key}.so")
+        if not os.path.exists(lib):
+            with tempfile.TemporaryDirectory(dir=folder) as tmp:
+                c_file, so = os.path.join(tmp, "cq_points.c"), os.path.join(tmp, "cq_points.so")
+                with open(c_file, "w") as fh:
+                    fh.write(code)
+                subprocess.run([cc, *C_FLAGS, "-o", so, c_file], check=True, capture_output=True, timeout=120)
+                os.replace(so, lib)  # atomic: another process may compile the same source beside us
+        compiled = ca.external("cq_points", lib)
+        rng = np.random.default_rng(0)
+        args = [rng.uniform(0.5, 1.5, (y.numel(), K)), rng.uniform(0.5, 1.5, p.numel())]
+        same = all(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+                   for a, b in zip(f(*args), compiled(*args)))
+        return compiled if same else None
+    except Exception:  # pragma: no cover - depends on the machine's compiler and file system
+        return None
