@@ -31,7 +31,8 @@ def signal_measures_many(q: np.ndarray, a: np.ndarray | None = None) -> tuple[np
     """:func:`signal_measures` of P orbits at once from their samples q (P, n, n_dof): arrays
     (P, n_dof), (P, n_dof) and (P,)."""
     P, n, d = q.shape
-    Q1 = (2.0 / n) * (_first_harmonic_row(n) @ q)  # DFT_1 alone, not the whole transform
+    row = _first_harmonic_row(n)  # DFT_1 alone, not the whole transform, as two real products
+    Q1 = (2.0 / n) * ((row.real @ q) + 1j * (row.imag @ q))
     first = np.abs(Q1)
     # the maxima then the minima of every column: the parabola through the extreme sample and its neighbours
     k = np.concatenate([np.argmax(q, axis=1), np.argmin(q, axis=1)], axis=1)

@@ -265,11 +265,10 @@ class CollocationEquations(PeriodicEquations):
         X = np.asarray(X, float).reshape(len(X), -1)
         parts = []
         for lo in range(0, len(X), chunk):
-            nodes = X[lo:lo + chunk, :self.core.nY].reshape(-1, self.core.nY // nn, nn)  # (P, rows, n)
+            nodes = X[lo:lo + chunk, :self.core.nY].reshape(-1, self.core.nY // nn, nn)[:, :, :ndof]  # (P, rows, d)
             P, rows = nodes.shape[0], nodes.shape[1]
-            q = (S @ nodes.transpose(1, 0, 2).reshape(rows, P * nn)).reshape(key, P, nn)
-            parts.append(signal_measures_many(np.ascontiguousarray(q[:, :, :ndof].transpose(1, 0, 2)),
-                                              self._joint_direction))
+            q = (S @ nodes.transpose(1, 0, 2).reshape(rows, P * ndof)).reshape(key, P, ndof)
+            parts.append(signal_measures_many(q.transpose(1, 0, 2), self._joint_direction))
         if not parts:
             return np.zeros((0, ndof)), np.zeros((0, ndof)), np.zeros(0)
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))  # type: ignore[return-value]
