@@ -35,8 +35,10 @@ from casquealer.periodic.collocation.scheme import SCHEMES, collocation_table
 # fast residual and Jacobian: point functions in CasADi, assembly in numpy
 # ------------------------------------------------------------------------------------------
 class _PointEval:
-    """f(y, p), the nonzeros of df/dy and optionally df/dp_k at K points, from one flat SX
-    function (the K copies of the point function inlined) through the buffer API.
+    """f(y, p), the nonzeros of df/dy and optionally df/dp_k at K points through the buffer API:
+    the point function compiled to C and mapped over the K points where a C compiler works
+    (:func:`~casquealer.core.evaluation.jit_map`, ``jit`` True), else one flat SX function with the K
+    copies of the point function inlined, on CasADi's virtual machine (the same outputs bit for bit).
 
     This is the only model-dependent work of a residual/Jacobian evaluation; everything else
     is linear in the node values with the constant tables of the scheme (:class:`_Assembler`).
