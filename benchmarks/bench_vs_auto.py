@@ -290,7 +290,8 @@ def plots(res: dict, out: str) -> list[str]:
             xs = [n for n in ntsts if runs[key][n]]
             if xs:
                 ax.loglog(xs, [_median(runs[key][n], "ms_per_point") for n in xs], style, label=label)
-        ax.set_title(f"kx family, Floquet at every point ({res['info']['collocation_path']})", fontsize=9)
+        ax.set_title("kx family, Floquet at every point\n" + res["info"]["collocation_path"].replace("; ", "\n"),
+                     fontsize=8)
         files.append(_save_loglog(fig, ax, ntsts, "NTST (mesh intervals, NCOL 4)", os.path.join(out, "cost_vs_ntst.png")))
     hb = [rows for rows in runs["hb"].values() if rows]
     if hb:
