@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 from casquealer.core.errors import ParameterError
 
-__all__ = ["kernel_path", "compiled_kernels", "compile_kernel"]
+__all__ = ["kernel_path", "compiled_kernels", "compile_kernel", "compile_module_kernels"]
 
 _CHOICES = ("auto", "python", "compiled")
 
@@ -69,4 +69,14 @@ def compile_kernel(fn: Callable) -> Callable:
         if numba is None:
             raise ParameterError("compiled kernels need numba: pip install numba")
         out = _COMPILED[fn] = numba.njit(cache=True, nogil=True)(fn)
+    return out
+
+
+def compile_module_kernels(namespace: dict, functions) -> dict[str, Callable]:
+    """Every function of ``functions`` compiled (:func:`compile_kernel`) and rebound under its name
+    in ``namespace`` (a kernel module's ``globals()``): numba resolves a helper through the module's
+    globals when it compiles a caller (at its first call), so the helpers must be compiled ones.
+    Returns name -> compiled function."""
+    out = {fn.__name__: compile_kernel(fn) for fn in functions}
+    namespace.update(out)
     return out

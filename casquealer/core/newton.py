@@ -72,7 +72,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
     r, J = fun(x)
     norms = [_max_abs(r)]
     converged = norms[-1] <= tol
-    it, n_solves, reason = 0, 0, ""
+    it, n_solves, rises, reason = 0, 0, 0, ""
     while not converged:
         if it >= max_iter:
             reason = f"no convergence in {max_iter} Newton iterations"
@@ -100,13 +100,14 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, Any]], x0: np.ndarray, 
         step = lam * dx
         x = x_new
         it += 1
+        rises += nn > norms[-1]
         norms.append(nn)
         small = step_tol is not None and _max_abs(step) <= step_tol * (1.0 + _max_abs(x))
         converged = norms[-1] <= tol or (small and norms[-1] <= 1e3 * tol)
         if not converged and it >= diverge_after and norms[-1] > diverge_factor * max(norms[0], diverge_floor):
             reason = "Newton diverged"
             break
-        if not converged and max_rises is not None and sum(b > a for a, b in zip(norms, norms[1:])) >= max_rises:
+        if not converged and max_rises is not None and rises >= max_rises:
             reason = f"the residual grew {max_rises} times: outside Newton's region of convergence"
             break
     stats = {"solver": "newton", "iterations": it, "linear_solves": n_solves, "residual": norms[-1],

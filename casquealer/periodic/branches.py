@@ -625,14 +625,14 @@ def _measures_of_points(X: np.ndarray, equations_of) -> tuple[np.ndarray, np.nda
     for i, x in enumerate(X):
         e = equations_of(x)
         groups.setdefault(id(e), (e, []))[1].append(i)
-    parts = {}
-    for e, idx in groups.values():
-        for i, f, pk, s in zip(idx, *e.measures_many(X[idx])):
-            parts[i] = (f, pk, s)
-    if not parts:
-        return np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0)
-    return (np.array([parts[i][0] for i in range(len(X))]), np.array([parts[i][1] for i in range(len(X))]),
-            np.array([parts[i][2] for i in range(len(X))], float))
+    out: tuple = (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))
+    for k, (e, idx) in enumerate(groups.values()):
+        parts = e.measures_many(X[idx])
+        if k == 0:
+            out = tuple(np.empty((len(X),) + p.shape[1:]) for p in parts)
+        for o, p in zip(out, parts):
+            o[idx] = p
+    return out
 
 
 def _dof_restriction(base: System) -> tuple[list[str], list[str], np.ndarray | None]:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from casquealer.core.kernels import compile_kernel
+from casquealer.core.kernels import compile_module_kernels
 
 
 def lu_solve_augmented(M: np.ndarray, p: int) -> float:
@@ -538,10 +538,9 @@ def condensed_solve(nz, rhs, extra, aug_src, aug_loc, aug_ptr, kb_src, kb_loc, k
 def compiled_kernels():
     """(:func:`condensed_solve`, :func:`transfer_matrices`) compiled, every helper too: numba resolves
     a helper through this module's globals when it compiles a caller (at its first call), so each
-    global is rebound to its compiled version first."""
-    for name, fn in _PYTHON.items():
-        globals()[name] = compile_kernel(fn)
-    return globals()["condensed_solve"], globals()["transfer_matrices"]
+    global is rebound to its compiled version first (:func:`~casquealer.core.kernels.compile_module_kernels`)."""
+    done = compile_module_kernels(globals(), _PYTHON.values())
+    return done["condensed_solve"], done["transfer_matrices"]
 
 
 #: the plain Python functions, before any rebinding

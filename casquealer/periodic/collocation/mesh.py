@@ -12,6 +12,8 @@ improve it (the estimate is noisy), so one pass is the useful setting.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from casquealer.core.errors import ParameterError
@@ -126,14 +128,10 @@ def derivative_estimate(Y: np.ndarray, mesh: np.ndarray, tab: CollocationTable) 
     return 0.5 * out
 
 
-_MESH_KERNELS: list = []
-
-
+@functools.lru_cache(maxsize=1)
 def compiled_mesh_kernels() -> tuple:
     """(derivative_estimate, crowding, largest_range) of :mod:`.mesh_kernel`, compiled once."""
-    if not _MESH_KERNELS:
-        _MESH_KERNELS.append(mesh_kernel.compiled())
-    return _MESH_KERNELS[0]
+    return mesh_kernel.compiled()
 
 
 def _contiguous(a: np.ndarray) -> np.ndarray:

@@ -10,14 +10,14 @@ stay the pure-Python path (``CASQUEALER_KERNELS=python``, or no numba), to round
   interval of the current mesh;
 * :func:`largest_range`: max over the states of the peak-to-peak range of the node values.
 
-Compiled by :func:`casquealer.core.kernels.compile_kernel` (see :func:`compiled`).
+Compiled by :func:`casquealer.core.kernels.compile_module_kernels` (see :func:`compiled`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from casquealer.core.kernels import compile_kernel
+from casquealer.core.kernels import compile_module_kernels
 
 
 def derivative_estimate(Y, mesh, dm, out):
@@ -26,7 +26,6 @@ def derivative_estimate(Y, mesh, dm, out):
     N, k1, n = Y.shape
     m = k1 - 1
     jump = np.empty(N)  # at mesh point i+1, periodically
-    first = np.empty(n)
     prev = np.empty(n)
     cur = np.empty(n)
     for i in range(N + 1):
@@ -40,10 +39,7 @@ def derivative_estimate(Y, mesh, dm, out):
             for k in range(1, k1):
                 s += dm[k] * Y[ii, k, c]
             cur[c] = s / hm
-        if i == 0:
-            for c in range(n):
-                first[c] = cur[c]
-        else:
+        if i > 0:
             big = 0.0
             for c in range(n):
                 d = abs(cur[c] - prev[c])
@@ -118,11 +114,10 @@ def largest_range(Y):
 
 
 def compiled():
-    """(derivative_estimate, crowding, largest_range) compiled, the helper too (numba resolves
-    ``derivative_estimate`` through this module's globals when it compiles ``crowding``)."""
-    for name, fn in _PYTHON.items():
-        globals()[name] = compile_kernel(fn)
-    return globals()["derivative_estimate"], globals()["crowding"], globals()["largest_range"]
+    """(derivative_estimate, crowding, largest_range) compiled, the helper too
+    (:func:`~casquealer.core.kernels.compile_module_kernels`: ``crowding`` calls ``derivative_estimate``)."""
+    done = compile_module_kernels(globals(), _PYTHON.values())
+    return done["derivative_estimate"], done["crowding"], done["largest_range"]
 
 
 #: the plain Python functions, before any rebinding

@@ -231,7 +231,7 @@ def _refined_floquet(hb: HBEquations, model: MechanicalModel, x: np.ndarray, own
     return fl
 
 
-def _refinement_solve(model: MechanicalModel, guess, ntst: int, mesh) -> "PeriodicOrbit":
+def _refinement_solve(model: MechanicalModel, guess, ntst: int, mesh) -> PeriodicOrbit:
     """The collocation orbit (NCOL 4) at the model's parameters from ``guess``, Newton with the
     refinement's limits (:data:`REFINE_MAX_ITER`, :data:`REFINE_MAX_RISES`, :data:`REFINE_STEP_TOL`)
     and :func:`~casquealer.periodic.orbit_solver.periodic_orbit`'s tolerance."""
