@@ -189,3 +189,22 @@ def test_located_crossings_are_checked_by_cvodes(poly):
     for sp in bps:
         assert sp.info["reference_check"]["max_difference"] < 1e-7
     assert br.meta["hill_disagreements"] == [] and all(a is not False for a in br.meta["hill_agree"])
+
+
+def test_hill_matrix_of_a_constant_jacobian_is_its_spectrum_shifted_by_the_harmonics():
+    """For J(theta) = J0 (a linear system) the Hill matrix on 0..H decouples harmonic by harmonic:
+    its eigenvalues are those of J0 shifted by i k omega, k = -H..H (closed form), and the physical
+    exponents Hill's method keeps are J0's own eigenvalues."""
+    rng = np.random.default_rng(7)
+    J0 = rng.standard_normal((4, 4))
+    w, H, N = 1.3, 3, 16
+    J = np.broadcast_to(J0, (N, 4, 4)).copy()
+    hs = hill.hill_basis(J, H)
+    assert hs == [2, 4]    # J(t + T/2) = J(t): the even block, up to H + 2 = 5
+    lam0 = np.linalg.eigvals(J0)
+    expected = np.concatenate([lam0 + 1j * k * w for k in range(-4, 5, 2)])
+    got = np.linalg.eigvals(hill.hill_matrix(J, w, hs))
+    assert len(got) == len(expected) == 4 * 5
+    assert nearest_distance(got, expected) < 1e-12 and nearest_distance(expected, got) < 1e-12
+    kept = hill.hill_exponents_from_samples(J, w, H)
+    assert nearest_distance(kept, lam0) < 1e-12 and nearest_distance(lam0, kept) < 1e-12

@@ -75,11 +75,9 @@ def hill_exponents_from_samples(J: np.ndarray, omega: float, H: int) -> np.ndarr
     n, n) on N uniform samples theta_k = 2 pi k / N of one period (module docstring; with the
     half-period symmetry on the even harmonics up to H + 2)."""
     J = np.asarray(J, float)
-    N, n = J.shape[0], J.shape[1]
-    w, H = float(omega), int(H)
-    half = N % 2 == 0 and bool(np.max(np.abs(J[: N // 2] - J[N // 2:]))
-                               <= HALF_PERIOD_TOL * max(1.0, float(np.max(np.abs(J)))))
-    lam, centre = _hill_eigen(J, w, list(range(2, H + 3, 2)) if half else list(range(1, H + 1)))
+    n = J.shape[1]
+    w = float(omega)
+    lam, centre = _hill_eigen(J, w, hill_basis(J, int(H)))
     kept: list[int] = []
     for i in np.argsort(centre, kind="stable"):
         if any(_is_copy(lam[i], lam[j], w) for j in kept):
@@ -90,15 +88,34 @@ def hill_exponents_from_samples(J: np.ndarray, omega: float, H: int) -> np.ndarr
     return lam[kept]
 
 
-def _hill_eigen(J: np.ndarray, omega: float, hs: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues of the Hill matrix on the basis 1, cos h theta, sin h theta (h in ``hs``), and
-    the |mean signed harmonic| of each eigenvector (module docstring)."""
+def hill_matrix(J: np.ndarray, omega: float, hs: list[int]) -> np.ndarray:
+    """The Hill matrix (P (x) I) blockdiag(J_k) (E (x) I) - omega (D (x) I) (module docstring) on the
+    basis 1, cos h theta, sin h theta (h in ``hs``), coefficient-major, from J(y_HB(theta_k)) (N, n, n)
+    on N uniform samples."""
     N, n = J.shape[0], J.shape[1]
     E, P = _dft(tuple(hs), N)
     m = E.shape[1]
     W = (J[:, :, :, None] * E[:, None, None, :]).reshape(N, -1)            # J_k[s, t] E[k, l]
     PJE = (P @ W).reshape(m, n, n, m).transpose(0, 1, 3, 2).reshape(m * n, m * n)
-    lam, V = np.linalg.eig(PJE - omega * np.kron(derivative_matrix(hs, True), np.eye(n)))
+    return PJE - omega * np.kron(derivative_matrix(hs, True), np.eye(n))
+
+
+def hill_basis(J: np.ndarray, H: int) -> list[int]:
+    """The harmonics h of the basis 1, cos h theta, sin h theta that :func:`hill_exponents_from_samples`
+    solves on, for J (N, n, n) on uniform samples: the even ones up to H + 2 with the half-period
+    symmetry, else 1..H (module docstring)."""
+    N = J.shape[0]
+    half = N % 2 == 0 and bool(np.max(np.abs(J[: N // 2] - J[N // 2:]))
+                               <= HALF_PERIOD_TOL * max(1.0, float(np.max(np.abs(J)))))
+    return list(range(2, H + 3, 2)) if half else list(range(1, H + 1))
+
+
+def _hill_eigen(J: np.ndarray, omega: float, hs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of the Hill matrix (:func:`hill_matrix`) and the |mean signed harmonic| of each
+    eigenvector (module docstring)."""
+    n = J.shape[1]
+    m = 1 + 2 * len(hs)
+    lam, V = np.linalg.eig(hill_matrix(J, omega, hs))
     Vc = V.reshape(m, n, len(lam))                 # eigenvector i: Vc[:, :, i] (coefficient, state)
     a, b = Vc[1::2][: len(hs)], Vc[2::2][: len(hs)]
     w_pos = np.sum(np.abs(a - 1j * b) ** 2, axis=1)           # (len(hs), m n): 4 |e^{+i h theta} content|^2
