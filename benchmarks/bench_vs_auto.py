@@ -34,6 +34,7 @@ Writes ``results.md`` (tables), ``results.json`` (every run), ``cost_vs_ntst.png
     python benchmarks/bench_vs_auto.py                     # the full sweep, 3 repeats
     python benchmarks/bench_vs_auto.py --ntst 80 160 --harmonics 1 3 --repeat 5 --out /tmp/b
     python benchmarks/bench_vs_auto.py --no-auto           # casquealer alone
+    python benchmarks/bench_vs_auto.py --predictor quadratic   # the second-order predictor
 """
 
 from __future__ import annotations
@@ -84,10 +85,12 @@ def _cpu_probe() -> float:
 class Casquealer:
     """The model, its Hopf point and the timed casquealer runs (in this process)."""
 
-    def __init__(self):
+    def __init__(self, predictor: str | None = None):
         import casquealer as cq
 
         self.cq = cq
+        #: options every casquealer run gets beyond the benchmark's (the predictor, when asked for)
+        self.extra = {} if predictor is None else {"predictor": predictor}
         self.model = cq.BrakeModel.paper("polynomial")
         self.hopf = cq.hopf_points(self.model, "kx", BOUNDS)[0]
         self.warm: set = set()
@@ -100,7 +103,7 @@ class Casquealer:
             self.collocation(ntst, k, stability, timed=False)
             self.warm.add(key)
         opts = cq.ContinuationOptions(ds_max=DS_MAX * k, relative_step=0.05 * k, stability=stability,
-                                      progress=False, stability_workers=SINGLE_CORE)
+                                      progress=False, stability_workers=SINGLE_CORE, **self.extra)
         load = _load()
         t0 = time.perf_counter()
         br = cq.continuation(self.model, "kx", start=self.hopf, method=cq.Collocation(ntst=ntst, ncol=NCOL),
@@ -118,7 +121,7 @@ class Casquealer:
     def _hb(self, harmonics):
         load = _load()
         t0 = time.perf_counter()
-        opts = self.cq.ContinuationOptions(progress=False, stability=True, stability_workers=SINGLE_CORE)
+        opts = self.cq.ContinuationOptions(progress=False, stability=True, stability_workers=SINGLE_CORE, **self.extra)
         br = self.cq.continuation(self.model, "kx", start=self.hopf, method=self.cq.HarmonicBalance(list(harmonics)),
                                   bounds=BOUNDS, options=opts)
         wall = time.perf_counter() - t0
@@ -169,14 +172,15 @@ def _line(rep: int, what: str, r: dict) -> str:
             f"  probe {r.get('probe_ms', float('nan')):.1f} ms")
 
 
-def run(ntsts, harmonic_sets, repeat, use_auto, log=print) -> dict:
+def run(ntsts, harmonic_sets, repeat, use_auto, log=print, predictor: str | None = None) -> dict:
     info = {"collocation_path": collocation_path(), "repeat": repeat, "ntst": list(ntsts),
+            "predictor": predictor or "the default (tangent)",
             "harmonic_sets": [list(h) for h in harmonic_sets], "started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
             "cpus": os.cpu_count(), "loadavg_start": _load()}
     auto_dir = auto07p.ensure_built(log) if use_auto else None
     info["auto"] = auto_dir or ("not requested (--no-auto)" if not use_auto else "AUTO-07p not available")
     log(f"collocation path: {info['collocation_path']}; AUTO-07p: {info['auto']}")
-    cqr = Casquealer()
+    cqr = Casquealer(predictor)
     k_eq = calibrate_equal_points(cqr, ntsts[0], AUTO_POINTS, log) if ntsts else 1.0
     info["equal_points_factor"] = k_eq
     runs: dict = {"cq": {n: [] for n in ntsts}, "cq_eq": {n: [] for n in ntsts}, "auto": {n: [] for n in ntsts},
@@ -227,6 +231,7 @@ def tables(res: dict) -> str:
     lines = [f"# casquealer vs AUTO-07p, kx family (polynomial joint, Table B.1), {info['started']}", "",
              f"- casquealer collocation path: **{info['collocation_path']}**",
              f"- AUTO-07p: {info['auto'] if have_auto else 'the comparison was skipped: ' + str(info['auto'])}",
+             f"- casquealer's predictor: {info.get('predictor', 'the default (tangent)')}",
              f"- {info['repeat']} repeat(s), interleaved, medians; {info['cpus']} CPUs; load averages (1/5/15 min) "
              "before each run in the last column, one group per repeat",
              f"- equal points: casquealer with ds_max = {DS_MAX * info['equal_points_factor']:.3g} and relative_step = "
@@ -331,6 +336,8 @@ def main(argv=None) -> int:
     ap.add_argument("--harmonics", type=int, nargs="*", default=None,
                     help="odd H of the sets {1, 3, ..., H} (default 1 3 ... 15)")
     ap.add_argument("--no-auto", action="store_true", help="casquealer alone")
+    ap.add_argument("--predictor", choices=("tangent", "quadratic"), default=None,
+                    help="casquealer's pseudo-arclength predictor (default: the library's)")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "out", "bench_vs_auto"))
     a = ap.parse_args(argv)
     ntsts = a.ntst if a.ntst is not None else ([20, 80] if a.quick else [20, 40, 80, 160, 320])
@@ -341,7 +348,7 @@ def main(argv=None) -> int:
     sets = [tuple(range(1, h + 1, 2)) for h in hs]
     out = os.path.abspath(a.out)
     os.makedirs(out, exist_ok=True)
-    res = run(ntsts, sets, repeat, not a.no_auto)
+    res = run(ntsts, sets, repeat, not a.no_auto, predictor=a.predictor)
     md = tables(res)
     with open(os.path.join(out, "results.md"), "w") as f:
         f.write(md)

@@ -207,3 +207,16 @@ def test_harmonic_balance_finds_both_branch_points_of_the_kx_family(poly):
     hp = cq.hopf_points(poly, "kx", (3.0, 40.0))[0]
     br = cq.continuation(poly, "kx", hp, cq.HarmonicBalance([1, 3, 5, 7, 9]), (3.0, 40.0))
     assert [b.value for b in _located(br, "branch_point")] == pytest.approx([32.656535, 32.920909], abs=1e-5)
+
+
+@pytest.mark.parametrize("ds_max", [1.0, 3.0])
+def test_lorenz_homoclinic_with_the_quadratic_predictor(ds_max):
+    # the same homoclinic explosion (ref. 13.92655740752) with the second-order predictor, at step
+    # limits on either side of the default
+    m = lorenz(28.0)
+    hp = cq.hopf_points(m, "r", (20.0, 30.0), y0=lorenz_c_plus(20.0))
+    opts = cq.ContinuationOptions(predictor="quadratic", ds_max=ds_max, progress=False)
+    br = cq.continuation(m, "r", hp[0], cq.Collocation(), (13.0, 30.0), options=opts)
+    assert "homoclinic" in br.stop_reason
+    r_hom = float(br.stop_reason.split("near ")[1].split(" ")[0])
+    assert r_hom == pytest.approx(13.92655740752, abs=1e-6)

@@ -65,3 +65,40 @@ def test_corner_of_a_non_smooth_curve_is_passed_and_recorded():
     corners = [s for s in res.special if s.kind == "corner"]
     assert len(corners) == 1 and abs(corners[0].value) < 1e-3
     assert not res.folds
+
+
+def _first_residuals(res):
+    """|F| at each step's prediction (the corrector's first residual), steps 2.. (after a tangent and a point)."""
+    return np.array([s["residual_history"][0] for s in res.stats[2:-1] if "residual_history" in s])
+
+
+def test_quadratic_predictor_is_third_order_on_the_circle():
+    """On the circle of radius R = 2 (unit weights) the tangent prediction x + ds t lies at
+    |F| = ds^2 exactly (t is orthogonal to the radius); the second-order Taylor prediction is
+    accurate to O(ds^3) (|F| ~ 2 R |error| <= ds^3 / (3 R), Allgower & Georg ch. 6), so halving
+    ds divides |F| by at least 8 instead of 4. The curve closes in one lap with both, through the
+    same folds."""
+    r0 = {}
+    for pred in ("tangent", "quadratic"):
+        for ds in (0.3, 0.15):
+            res = continue_curve(circle(), np.array([2.0, 1.0]), 1,
+                                 options=ContinuationOptions(ds=ds, ds_max=ds, predictor=pred))
+            assert res.closed and len(res.folds) == 2
+            folds = sorted(f.value for f in res.folds)
+            assert folds[0] == pytest.approx(-1.0, abs=1e-9) and folds[1] == pytest.approx(3.0, abs=1e-9)
+            np.testing.assert_allclose(np.hypot(res.x[:, 0], res.x[:, 1] - 1.0), 2.0, atol=1e-10)
+            r0[pred, ds] = _first_residuals(res)
+    np.testing.assert_allclose(r0["tangent", 0.3], 0.09, rtol=1e-9)
+    np.testing.assert_allclose(r0["tangent", 0.15], 0.0225, rtol=1e-7)
+    assert np.max(r0["quadratic", 0.3]) <= 0.3**3 / 6 and np.max(r0["quadratic", 0.15]) <= 0.15**3 / 6
+    assert np.median(r0["quadratic", 0.15]) / np.median(r0["quadratic", 0.3]) < 1 / 6
+
+
+def test_closing_when_the_start_lies_between_two_points():
+    """A closed curve whose points straddle the start, each more than half a step from it, still
+    closes in its first lap (the last step passed the start): with the quadratic predictor at
+    ds = 0.3 the two points next to the start are 0.151 and 0.152 from it (half a step is 0.15)."""
+    res = continue_curve(circle(), np.array([2.0, 1.0]), 1,
+                         options=ContinuationOptions(ds=0.3, ds_max=0.3, predictor="quadratic"))
+    d = np.hypot(res.x[:, 0] - 2.0, res.x[:, 1] - 1.0)
+    assert res.closed and len(res.x) < 50 and d[-1] > 0.15

@@ -5,8 +5,12 @@ mesh, a Hopf eigenvector, ...) and the continuation parameter(s). The engine kno
 of what x means: it needs the residual and its Jacobian (exact, from CasADi), the index of
 the parameter in x, and optionally per-component weights for the arclength norm.
 
-Pseudo-arclength (Keller): from a point x_k with unit tangent t_k, predict
-x_p = x_k + ds t_k and correct with Newton's method on
+Pseudo-arclength (Keller): from a point x_k with unit tangent t_k, predict x_p = x_k + ds t_k
+(``options.predictor="quadratic"``: plus ds^2 / 2 kappa_k, kappa_k = (t_k - t_{k-1}) / h_k the
+change of the unit tangent over the last step of weighted length h_k, i.e. the curve's second
+derivative, so that the prediction is the curve's second-order Taylor polynomial: Allgower &
+Georg, *Introduction to Numerical Continuation Methods*, SIAM 2003, ch. 6) and correct with
+Newton's method on
 
     F(x) = 0,      t_k . W (x - x_p) = 0,
 
@@ -129,6 +133,7 @@ class _CurveRun:
         self.ds = opt.ds
         self.stop_reason, self.closed = "max_steps", False
         self.max_dist = 0.0
+        self._curved = False  # the last prediction had the quadratic term (step adaptation)
         self.d_last = 0.0  # distance of the last accepted point from the start (0 for the start itself)
 
     # -- start ---------------------------------------------------------------------------------
@@ -210,7 +215,7 @@ class _CurveRun:
             x_pred = x_k + t_k * (ds * np.sign(t_k[ip]) / t_k[ip])
             x_new, st, J = correct(problem, self.data, x_pred, self.e_p, float(x_pred[ip]), opt)
         else:
-            x_pred = x_k + ds * t_k
+            x_pred = self._prediction(x_k, t_k, ds)
             c = t_k * self.w
             x_new, st, J = correct(problem, self.data, x_pred, c, float(np.dot(c, x_pred)), opt)
         if not st["converged"] or (self.accept is not None and not self.accept(x_k, x_new)):
@@ -237,6 +242,20 @@ class _CurveRun:
         elif t_new[ip] * t_k[ip] < 0:
             return None, st, None, False, 0.0  # Newton jumped across a fold onto the other side of the branch
         return x_new, st, t_new, corner, angle
+
+    def _prediction(self, x_k: np.ndarray, t_k: np.ndarray, ds: float) -> np.ndarray:
+        """x_k + ds t_k, plus ds^2 / 2 (t_k - t_{k-1}) / h_k with the quadratic predictor (module
+        docstring) where the last step exists in this run and turned by at most ``max_angle``."""
+        x_pred = x_k + ds * t_k
+        self._curved = False
+        if self.opt.predictor != "quadratic" or len(self.X) < 2:
+            return x_pred
+        d, t_m, w = x_k - self.X[-2], self.T[-2], self.w
+        h = math.sqrt(float(np.dot(d * w, d)))
+        if h > 0 and float(np.dot(t_k * w, t_m)) >= math.cos(self.opt.max_angle):
+            x_pred += (0.5 * ds * ds / h) * (t_k - t_m)
+            self._curved = True
+        return x_pred
 
     def _refuse(self, x_k) -> bool:
         """A refused step: halve ds; below ds_min the run ends (natural continuation: at a fold)."""
@@ -302,7 +321,7 @@ class _CurveRun:
         if self.invariant is None:
             dist = math.sqrt(np.dot((x_new - self.X[0]) * w, x_new - self.X[0]))
             self.max_dist = max(self.max_dist, dist)
-            back = len(self.X) > 3 and self.max_dist > 10 * opt.close_tol and dist < max(opt.close_tol, 0.5 * self.ds)
+            back = returned_to_start(dist, self.d_last, self.ds, len(self.X), self.max_dist, opt.close_tol, min_points=3)
         else:
             dist = float(np.linalg.norm(self.invariant(x_new) - self.inv0))
             self.max_dist = max(self.max_dist, dist)
@@ -311,10 +330,15 @@ class _CurveRun:
         return bool(back)
 
     def _adapt(self, iterations: int):
-        """Step adaptation to the corrector's iteration count."""
-        if iterations <= 2:
+        """Step adaptation to the corrector's iteration count: grown by 1.5 after at most 2
+        iterations, shrunk by 0.7 after 5 or more. After a quadratic prediction both thresholds are
+        one iteration lower: its smaller error saves the corrector about an iteration on the same
+        step, and the step is to follow the curve as closely as with the tangent predictor (the
+        count measures how fast the curve departs from the prediction)."""
+        shift = 1 if self._curved else 0
+        if iterations <= 2 - shift:
             self.ds = min(self.opt.ds_max, self.ds * 1.5)
-        elif iterations >= 5:
+        elif iterations >= 5 - shift:
             self.ds = max(self.opt.ds_min, self.ds * 0.7)
 
     def result(self) -> ContinuationResult:

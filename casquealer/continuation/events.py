@@ -21,12 +21,15 @@ from casquealer.core.linear_solve import append_row, determinant_sign
 
 
 def returned_to_start(dist: float, d_prev: float | None, step: float, n_points: int, max_dist: float,
-                      close_tol: float) -> bool:
-    """Whether a curve compared by a time-shift invariant feature has come back to its start: the
-    point is within max(close_tol, step / 2) of the start's features, or the last step passed
-    the start (d_prev + dist < 1.5 step), after more than 10 points and an excursion of at least
-    10 close_tol."""
-    near = n_points > 10 and (dist < max(close_tol, 0.5 * step) or (d_prev is not None and dist + d_prev < 1.5 * step))
+                      close_tol: float, min_points: int = 10) -> bool:
+    """Whether a curve has come back to its start (``dist``: the new point's distance from the
+    start, in the arclength norm or, for periodic orbits, in time-shift invariant features;
+    ``d_prev``: the previous point's): the point is within max(close_tol, step / 2) of the start,
+    or the last step passed the start (d_prev + dist < 1.5 step: the start lies between two
+    points more than step / 2 from it), after more than ``min_points`` points and an excursion of
+    at least 10 close_tol."""
+    near = n_points > min_points and (dist < max(close_tol, 0.5 * step)
+                                      or (d_prev is not None and dist + d_prev < 1.5 * step))
     return bool(max_dist > 10 * close_tol and near)
 
 

@@ -65,6 +65,14 @@ class ContinuationOptions:
         gone at least 10 * close_tol away, closes the curve (an isola or a closed Hopf curve).
     method : {"arclength", "natural"}
         Pseudo-arclength (default) or natural-parameter continuation (paper Fig. C.11).
+    predictor : {"tangent", "quadratic"}
+        Pseudo-arclength predictor: ``"tangent"`` (default), Keller's x_k + ds t_k; ``"quadratic"``,
+        x_k + ds t_k + ds^2 / 2 kappa_k, the second-order Taylor predictor with the curve's second
+        derivative estimated from the change of the unit tangent over the last step,
+        kappa_k = (t_k - t_{k-1}) / h_k (h_k that step's weighted length; where the two tangents
+        are within ``max_angle``, else the tangent predictor), with the step adaptation's
+        thresholds one iteration lower (:func:`~casquealer.continuation.engine.continue_curve`):
+        fewer corrector iterations per point, and the points end nearer the tolerance.
     solver : {"newton", "ipopt"}
         Corrector: Newton's method on the exact Jacobian (default, chosen by measurement:
         see ``benchmarks/``) or IPOPT on the same equations as a feasibility problem.
@@ -111,6 +119,7 @@ class ContinuationOptions:
     detect_folds: bool = True
     close_tol: float | None = None
     method: str = "arclength"
+    predictor: str = "tangent"
     solver: str = "newton"
     progress: bool | None = None
     label: str | None = None
@@ -158,6 +167,8 @@ class ContinuationOptions:
             raise ParameterError(f"options.ds_min ({self.ds_min:g}) must not exceed options.ds_max ({self.ds_max:g})")
         if self.method not in ("arclength", "natural"):
             raise ParameterError(f"options.method must be 'arclength' or 'natural', got {self.method!r}")
+        if self.predictor not in ("quadratic", "tangent"):
+            raise ParameterError(f"options.predictor must be 'quadratic' or 'tangent', got {self.predictor!r}")
         if self.solver not in ("newton", "ipopt"):
             raise ParameterError(f"options.solver must be 'newton' or 'ipopt', got {self.solver!r}")
         if self.direction not in (+1, -1, "both"):
