@@ -15,6 +15,9 @@ def main() -> int:
     from casquealer.cli import main as cli_main  # replaces the handler while a command runs
 
     code = cli_main()
+    # the command is over, its results written and its status known: a Ctrl-C from here on, while
+    # the interpreter shuts down, must not turn the finished run into a kill by SIGINT (status -2)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if code == 130:
         # an interrupt that reached an import (a nested code evaluation) leaves CPython's "unhandled
         # KeyboardInterrupt" flag set, and the interpreter would end by killing itself with SIGINT
