@@ -184,6 +184,36 @@ def test_left_and_right_eigenvectors_and_condition_numbers():
     assert not info.safe and info.error_estimate.max() > 1e-3
 
 
+def test_product_route_details_agree_between_paths(monkeypatch):
+    """The compiled details of the product route (casquealer.core.eigen_kernel) and the numpy code
+    give the same eigenvalues (LAPACK's, bitwise), the same order, trivial index and verdict, and
+    error estimates, log-moduli, eigenvectors and alignments to rounding; on random products with
+    complex pairs, a defective matrix, a zero flow and no flow."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(5)
+    cases = []
+    for _ in range(200):
+        n = int(rng.integers(1, 9))
+        M = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-2, 2, size=(n, 1))
+        cases.append((M, float(10.0 ** rng.uniform(0, 5)), rng.standard_normal(n)))
+    cases += [(np.array([[1.0, 1.0], [0.0, 1.0]]), 1.0, np.array([1.0, 0.0])),
+              (rng.standard_normal((4, 4)), 2.0, np.zeros(4)), (rng.standard_normal((5, 5)), 2.0, None)]
+    got = {}
+    for path in ("python", "compiled"):
+        monkeypatch.setenv("CASQUEALER_KERNELS", path)
+        got[path] = [formed_product_eigenvalues(M, g, 20, f) for M, g, f in cases]
+    for (mu_p, ip), (mu_c, ic) in zip(got["python"], got["compiled"]):
+        assert np.array_equal(mu_p, mu_c)
+        assert (ip.safe, ip.trivial_index, ip.message) == (ic.safe, ic.trivial_index, ic.message)
+        np.testing.assert_allclose(ic.error_estimate, ip.error_estimate, rtol=1e-12)
+        np.testing.assert_allclose(ic.log_abs, ip.log_abs, rtol=1e-14, atol=1e-15)
+        if ip.vectors is not None:
+            np.testing.assert_array_equal(ic.vectors, ip.vectors)
+            np.testing.assert_allclose(ic.alignment, ip.alignment, rtol=1e-9, atol=1e-14)
+        else:
+            assert ic.vectors is None and ic.alignment is None
+
+
 # ------------------------------------------------------------------------------------------
 # FloquetResult from multipliers: trust and verdict
 # ------------------------------------------------------------------------------------------

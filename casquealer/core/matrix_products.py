@@ -63,11 +63,15 @@ overflows); x = Q_0 (x_a, u, 0).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import lapack
+
+from casquealer.core import eigen_kernel
+from casquealer.core.kernels import compiled_kernels
 
 #: largest max|P_k| of the partial products for which the product route may be taken
 PRODUCT_GROWTH_LIMIT = 1e4
@@ -223,23 +227,48 @@ def formed_product_eigenvalues(M: np.ndarray, growth: float, n_factors: int,
         mu, info = _failed(n, "product", "the product overflows")
         info.safe, info.growth = False, float("inf")
         return mu, info
+    scale = n * max(int(n_factors), 1) * _EPS * max(g, 1.0)  # err_j = scale kappa_j, kappa_j = 1 / |u_j^H v_j|
+    kernel = _eigen_kernel() if compiled_kernels() else None
     try:
-        w, V, U = eig_left_right(M)
+        if kernel is not None:
+            wr, wi, vl, vr, lapack_info = _GEEV(M, compute_vl=1, compute_vr=1)
+            if lapack_info != 0:
+                raise np.linalg.LinAlgError(f"dgeev failed ({lapack_info})")
+        else:
+            w, V, U = eig_left_right(M)
     except np.linalg.LinAlgError as exc:
         mu, info = _failed(n, "product", f"eig of the product failed ({exc})")
         info.safe, info.growth, info.product = False, g, M
         return mu, info
-    aw = np.abs(w)
-    with np.errstate(divide="ignore"):  # kappa_j = ||x_j|| ||y_j|| / |y_j^H x_j|, unit x_j and y_j
-        err = (n * max(int(n_factors), 1) * _EPS * max(g, 1.0)) / np.abs((U.conj() * V).sum(axis=0))
-        log_abs = np.log(aw)
-    worst = float((err / np.maximum(1.0, aw)).max()) if n else 0.0
+    if kernel is not None:  # the same quantities as below, in one compiled loop (casquealer.core.eigen_kernel)
+        w = wr + 1j * wi
+        V, U = np.empty((n, n), complex), np.empty((n, n), complex)
+        err, log_abs, s = np.empty(n), np.empty(n), np.empty(n)
+        f = np.zeros(0) if flow is None else np.ascontiguousarray(flow, float).ravel()
+        if flow is not None and len(f) != n:
+            raise ValueError(f"flow has {len(f)} components, the factors are {n} x {n}")
+        worst = float(kernel(wr, wi, vl, vr, scale, f, V, U, err, log_abs, s)) if n else 0.0
+    else:
+        aw = np.abs(w)
+        with np.errstate(divide="ignore"):
+            err = scale / np.abs((U.conj() * V).sum(axis=0))
+            log_abs = np.log(aw)
+        worst = float((err / np.maximum(1.0, aw)).max()) if n else 0.0
     safe = g <= PRODUCT_GROWTH_LIMIT and worst <= PRODUCT_ERROR_LIMIT
     message = "" if safe else f"partial products up to {g:.1e}, error estimate {worst:.1e}"
     info = ProductEigen("product", log_abs, safe, g, err, product=M, message=message)
     if flow is not None:
-        _attach_alignment(info, V, flow, unit=True)
+        if kernel is not None:
+            _set_alignment(info, V, s)
+        else:
+            _attach_alignment(info, V, flow, unit=True)
     return _sorted(w, info)
+
+
+@functools.lru_cache(maxsize=1)
+def _eigen_kernel():
+    """:func:`casquealer.core.eigen_kernel.product_eigen_details`, compiled once."""
+    return eigen_kernel.compiled()
 
 
 _GEEV = lapack.get_lapack_funcs(("geev",), (np.zeros((2, 2)),))[0]
@@ -353,6 +382,12 @@ def _attach_alignment(info: ProductEigen, V: np.ndarray, flow, unit: bool = Fals
             s = np.linalg.norm(fu[:, None] - Vn * (Vn.conj().T @ fu)[None, :], axis=0)
         else:
             s = np.full(V.shape[1], np.nan)
+    _set_alignment(info, Vn, s)
+
+
+def _set_alignment(info: ProductEigen, Vn: np.ndarray, s: np.ndarray) -> None:
+    """Store the unit eigenvectors Vn, their alignment sines s with the flow, and the best-aligned
+    index when it is within ``ALIGNMENT_LIMIT``."""
     info.vectors = Vn
     finite = np.isfinite(s)
     if finite.all():
