@@ -220,3 +220,17 @@ def test_lorenz_homoclinic_with_the_quadratic_predictor(ds_max):
     assert "homoclinic" in br.stop_reason
     r_hom = float(br.stop_reason.split("near ")[1].split(" ")[0])
     assert r_hom == pytest.approx(13.92655740752, abs=1e-6)
+
+
+def test_lorenz_branch_ends_where_the_mesh_no_longer_resolves_the_orbits():
+    # with steps of at most 1 the default mesh (20 intervals) is outgrown before the homoclinic monitor
+    # has its points: the branch must end there, not go on past r_hom (cycles of this branch exist only
+    # for r > r_hom = 13.92655740752) with artefacts of the mesh up to the bound
+    m = lorenz(28.0)
+    hp = cq.hopf_points(m, "r", (20.0, 30.0), y0=lorenz_c_plus(20.0))
+    br = cq.continuation(m, "r", hp[0], cq.Collocation(), (13.0, 30.0),
+                         options=cq.ContinuationOptions(ds_max=1.0, progress=False))
+    assert "homoclinic" in br.stop_reason or br.stop_reason.startswith("unresolved:")
+    assert br.param.min() > 13.92655740752 - 1e-6
+    if br.stop_reason.startswith("unresolved:"):
+        assert br.status == "unresolved" and "larger ntst" in br.message

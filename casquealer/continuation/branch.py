@@ -200,9 +200,10 @@ class Branch(SavedResult):
     @property
     def status(self) -> str:
         """"ok" when the run ended where it should (a bound, back at its start, at the
-        equilibrium, a stop criterion), else why it ended early ("max_steps", "step_size")."""
+        equilibrium, a stop criterion), else why it ended early ("max_steps", "step_size",
+        "unresolved": the orbits outgrew the collocation mesh)."""
         reasons = self.stop_reason.split(" / ")
-        bad = [r for r in reasons if r in ("max_steps", "step_size")]
+        bad = [r.split(":")[0] for r in reasons if r in ("max_steps", "step_size") or r.startswith("unresolved:")]
         return bad[0] if bad else "ok"
 
     @property

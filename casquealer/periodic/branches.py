@@ -287,7 +287,12 @@ class _SegmentedRun:
             ds = float(r.stats[-1].get("ds", opt.ds)) or opt.ds
             moved = E.rediscretise(x_end, t_end)
             previous = (E, x_end, t_end)
-            if moved is None:  # could not be carried over: go on with this discretisation, try later
+            if moved is None:  # could not be carried over: unless the orbit is not resolved any more (the
+                # branch would go on with artefacts of the mesh), go on with this discretisation and try later
+                reason = E.unresolved(x_end)
+                if reason:
+                    stop = reason
+                    break
                 x_start, data, tangent = x_end, E.update_data(x_end), t_end
                 failed, previous = failed + 1, None
             else:

@@ -445,6 +445,23 @@ class CollocationEquations(PeriodicEquations):
             return new, new.pack(current), t_new
         return None
 
+    def unresolved(self, x: np.ndarray) -> str | None:
+        """Why the orbit x, which :meth:`rediscretise` could not carry onto the mesh that
+        equidistributes its error, is no longer resolved by this mesh's N intervals: it does not
+        re-solve (fixed parameter) on the adapted mesh of 2N intervals either. None when it does
+        (the orbit is there, only the carrying-over failed)."""
+        orbit = self.orbit(x)
+        finer = CollocationEquations(self.system, 2 * self.ntst, self.ncol, self.scheme, param=self.param,
+                                     mesh=adapt_mesh(orbit, 2 * self.ntst), method=self.method)
+        try:
+            finer.fixed_orbit(orbit)
+        except ConvergenceError:
+            where = f" at {self.param} = {float(x[-1]):.10g}" if self.param else ""
+            return (f"unresolved: the orbit{where} (period {float(x[self.n_y]):.6g}) cannot be carried onto a mesh "
+                    f"that equidistributes its error, nor re-solved on {2 * self.ntst} intervals: {self.ntst} no "
+                    "longer resolve it (continue from here with a larger ntst)")
+        return None
+
     def fixed_orbit(self, orbit: PeriodicOrbit, tol: float = 1e-9, max_iter: int = 40) -> PeriodicOrbit:
         """The orbit re-solved on this mesh with the free parameter fixed at the orbit's value (sliders
         of a smoothed joint projected onto their admissible range first)."""
