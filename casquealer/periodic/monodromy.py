@@ -85,7 +85,7 @@ def collocation_floquet(orbit: PeriodicOrbit, route: str = "auto") -> FloquetRes
         return FloquetResult.from_multipliers(np.full(orbit.n_states, np.nan), "condensation", time.perf_counter() - t0,
                                               note=f"transfer matrices failed: {exc}")
     y0 = orbit.y[0]  # the node value at tau = 0
-    flow = np.asarray(orbit.system.rhs(y0, orbit.system.param_vector()), float).ravel()
+    flow = orbit.system.rhs_many(np.asarray(y0, float)[None, :], orbit.system.param_vector())[0]  # buffered call
     mu, info = product_eigenvalues(Ts, flow, method=route)
     M = info.product if info.product is not None else partial_products(Ts)[0][-1]
     return FloquetResult.from_multipliers(mu, "condensation", time.perf_counter() - t0, trivial_index=info.trivial_index,
