@@ -93,11 +93,11 @@ def hill_matrix(J: np.ndarray, omega: float, hs: list[int]) -> np.ndarray:
     basis 1, cos h theta, sin h theta (h in ``hs``), coefficient-major, from J(y_HB(theta_k)) (N, n, n)
     on N uniform samples."""
     N, n = J.shape[0], J.shape[1]
-    E, P = _dft(tuple(hs), N)
-    m = E.shape[1]
-    W = (J[:, :, :, None] * E[:, None, None, :]).reshape(N, -1)            # J_k[s, t] E[k, l]
-    PJE = (P @ W).reshape(m, n, n, m).transpose(0, 1, 3, 2).reshape(m * n, m * n)
-    return PJE - omega * np.kron(derivative_matrix(hs, True), np.eye(n))
+    PE, D = _hill_parts(tuple(hs), N, n)
+    m = D.shape[0] // n
+    # sum_k P[l, k] E[k, l'] J_k[s, t]: one product with the pairs (l, l') of the DFT rows and columns
+    PJE = (PE @ J.reshape(N, n * n)).reshape(m, m, n, n).transpose(0, 2, 1, 3).reshape(m * n, m * n)
+    return PJE - omega * D
 
 
 def hill_basis(J: np.ndarray, H: int) -> list[int]:
@@ -122,6 +122,20 @@ def _hill_eigen(J: np.ndarray, omega: float, hs: list[int]) -> tuple[np.ndarray,
     w_neg = np.sum(np.abs(a + 1j * b) ** 2, axis=1)           # e^{-i h theta}
     total = np.sum(w_pos + w_neg, axis=0) + 4 * np.sum(np.abs(Vc[0]) ** 2, axis=0)
     return lam, np.abs(np.asarray(hs, float) @ (w_pos - w_neg)) / np.maximum(total, 1e-300)
+
+
+@lru_cache(maxsize=32)
+def _hill_parts(hs: tuple, N: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(PE, D (x) I) of :func:`hill_matrix` for the basis ``hs`` on N samples of n states:
+    PE[(l, l'), k] = P[l, k] E[k, l'] (m^2, N) and the derivative matrix's Kronecker product with
+    the identity (cached, read-only)."""
+    E, P = _dft(hs, N)
+    m = E.shape[1]
+    PE = np.ascontiguousarray((P[:, None, :] * E.T[None, :, :]).reshape(m * m, N))
+    D = np.kron(derivative_matrix(list(hs), True), np.eye(n))
+    for a in (PE, D):
+        a.setflags(write=False)
+    return PE, D
 
 
 @lru_cache(maxsize=32)
