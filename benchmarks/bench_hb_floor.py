@@ -39,13 +39,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import auto07p  # noqa: E402
-from bench_vs_auto import _cpu_probe  # noqa: E402
+from bench_vs_auto import BOUNDS, _cpu_probe  # noqa: E402
 
 import casquealer as cq  # noqa: E402
 from casquealer.periodic.hb.hill import hill_basis, hill_matrix, hill_order, hill_sample_count  # noqa: E402
 from casquealer.periodic.hb.monodromy import gauss_floquet, orbit_jacobians  # noqa: E402
 
-BOUNDS = (3.0, 40.0)
 AUTO_NTST = 80
 TARGET = 0.05
 
@@ -58,7 +57,8 @@ def hb_points(model, hopf, harmonics):
     hb = br.equations(0)
     pts = [(x[:hb.layout.n_x], float(x[-2]), model.with_params(kx=float(x[-1]))) for x in br.x[1:-1]]
     H = hill_order(hb.harmonics)
-    tau = np.arange(hill_sample_count(hb.n_time, H)) / hill_sample_count(hb.n_time, H)
+    n_samples = hill_sample_count(hb.n_time, H)
+    tau = np.arange(n_samples) / n_samples
     mats = []
     for c, w, m in pts:
         J = orbit_jacobians(hb, m, c, w, m.param_vector(), tau)

@@ -228,41 +228,40 @@ def formed_product_eigenvalues(M: np.ndarray, growth: float, n_factors: int,
         info.safe, info.growth = False, float("inf")
         return mu, info
     scale = n * max(int(n_factors), 1) * _EPS * max(g, 1.0)  # err_j = scale kappa_j, kappa_j = 1 / |u_j^H v_j|
-    kernel = _eigen_kernel() if compiled_kernels() else None
+    f = None if flow is None else _flow_vector(flow, n)
     try:
-        if kernel is not None:
-            wr, wi, vl, vr, lapack_info = _GEEV(M, compute_vl=1, compute_vr=1)
-            if lapack_info != 0:
-                raise np.linalg.LinAlgError(f"dgeev failed ({lapack_info})")
-        else:
-            w, V, U = eig_left_right(M)
+        w, V, err, log_abs, s, worst = _product_details(M, scale, f)
     except np.linalg.LinAlgError as exc:
         mu, info = _failed(n, "product", f"eig of the product failed ({exc})")
         info.safe, info.growth, info.product = False, g, M
         return mu, info
-    if kernel is not None:  # the same quantities as below, in one compiled loop (casquealer.core.eigen_kernel)
-        w = wr + 1j * wi
-        V, U = np.empty((n, n), complex), np.empty((n, n), complex)
-        err, log_abs, s = np.empty(n), np.empty(n), np.empty(n)
-        f = np.zeros(0) if flow is None else np.ascontiguousarray(flow, float).ravel()
-        if flow is not None and len(f) != n:
-            raise ValueError(f"flow has {len(f)} components, the factors are {n} x {n}")
-        worst = float(kernel(wr, wi, vl, vr, scale, f, V, U, err, log_abs, s)) if n else 0.0
-    else:
-        aw = np.abs(w)
-        with np.errstate(divide="ignore"):
-            err = scale / np.abs((U.conj() * V).sum(axis=0))
-            log_abs = np.log(aw)
-        worst = float((err / np.maximum(1.0, aw)).max()) if n else 0.0
     safe = g <= PRODUCT_GROWTH_LIMIT and worst <= PRODUCT_ERROR_LIMIT
     message = "" if safe else f"partial products up to {g:.1e}, error estimate {worst:.1e}"
     info = ProductEigen("product", log_abs, safe, g, err, product=M, message=message)
-    if flow is not None:
-        if kernel is not None:
-            _set_alignment(info, V, s)
-        else:
-            _attach_alignment(info, V, flow, unit=True)
+    if f is not None:
+        _set_alignment(info, V, s)
     return _sorted(w, info)
+
+
+def _product_details(M: np.ndarray, scale: float, f: np.ndarray | None):
+    """(eigenvalues w, unit right eigenvectors V, error estimates err_j = scale / |u_j^H v_j|,
+    log|w_j|, the alignment sines of V with the flow f (None without f), max_j err_j / max(1, |w_j|))
+    from dgeev of M: one compiled loop (:mod:`casquealer.core.eigen_kernel`) where the kernels are,
+    else numpy. Raises LinAlgError if dgeev fails."""
+    wr, wi, vl, vr = _geev(M)
+    n = len(wr)
+    if compiled_kernels():
+        V, U = np.empty((n, n), complex), np.empty((n, n), complex)
+        err, log_abs, s = np.empty(n), np.empty(n), np.empty(n)
+        worst = float(_eigen_kernel()(wr, wi, vl, vr, scale, np.zeros(0) if f is None else f, V, U, err, log_abs, s))
+        return wr + 1j * wi, V, err, log_abs, (None if f is None else s), worst
+    w, V, U = _unpack_eigenvectors(wr, wi, vl, vr)
+    aw = np.abs(w)
+    with np.errstate(divide="ignore"):
+        err = scale / np.abs((U.conj() * V).sum(axis=0))
+        log_abs = np.log(aw)
+    worst = float((err / np.maximum(1.0, aw)).max()) if n else 0.0
+    return w, V, err, log_abs, (None if f is None else _alignment_sines(V, f)), worst
 
 
 @functools.lru_cache(maxsize=1)
@@ -274,13 +273,24 @@ def _eigen_kernel():
 _GEEV = lapack.get_lapack_funcs(("geev",), (np.zeros((2, 2)),))[0]
 
 
+def _geev(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """LAPACK's dgeev of a real square M with left and right eigenvectors, packed: (wr, wi, vl, vr).
+    Raises LinAlgError if it fails."""
+    wr, wi, vl, vr, info = _GEEV(M, compute_vl=1, compute_vr=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgeev failed ({info})")
+    return wr, wi, vl, vr
+
+
 def eig_left_right(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(eigenvalues w, right eigenvectors V, left eigenvectors U) of a real square M by LAPACK's
     dgeev, the columns of unit norm: M V = V diag(w), U^H M = diag(w) U^H (a complex pair's vectors
     from dgeev's packed real and imaginary parts). Raises LinAlgError if dgeev fails."""
-    wr, wi, vl, vr, info = _GEEV(M, compute_vl=1, compute_vr=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"dgeev failed ({info})")
+    return _unpack_eigenvectors(*_geev(M))
+
+
+def _unpack_eigenvectors(wr, wi, vl, vr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(w, V, U) as complex arrays from dgeev's packed output (:func:`eig_left_right`)."""
     if not wi.any():
         return wr.astype(complex), vr.astype(complex), vl.astype(complex)
     unpack = np.eye(len(wr), dtype=complex)  # packed columns -> complex columns (exact: entries 0, 1, +-i)
@@ -368,21 +378,31 @@ def _sorted(mu: np.ndarray, info: ProductEigen) -> tuple[np.ndarray, ProductEige
     return mu[order], info
 
 
-def _attach_alignment(info: ProductEigen, V: np.ndarray, flow, unit: bool = False) -> None:
-    """Sine of the angle between ``flow`` and each column of V (``unit``: of norm 1 already),
-    and the best-aligned index."""
-    f = np.asarray(flow, float).ravel()
-    if len(f) != V.shape[0]:
-        raise ValueError(f"flow has {len(f)} components, the factors are {V.shape[0]} x {V.shape[0]}")
+def _flow_vector(flow, n: int) -> np.ndarray:
+    """``flow`` as a contiguous float vector of the factors' size n (ValueError otherwise)."""
+    f = np.ascontiguousarray(flow, float).ravel()
+    if len(f) != n:
+        raise ValueError(f"flow has {len(f)} components, the factors are {n} x {n}")
+    return f
+
+
+def _alignment_sines(Vn: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Sine of the angle between the flow f and each unit column of Vn, |f - v (v^H f)| / |f|
+    (accurate for small angles, unlike sqrt(1 - cos^2); nan for a zero flow)."""
     nf = math.sqrt(float(f @ f))
+    if not nf > 0:
+        return np.full(Vn.shape[1], np.nan)
+    fu = f / nf
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.linalg.norm(fu[:, None] - Vn * (Vn.conj().T @ fu)[None, :], axis=0)
+
+
+def _attach_alignment(info: ProductEigen, V: np.ndarray, flow) -> None:
+    """The alignment of the columns of V (normalised here) with ``flow`` and the best-aligned index."""
+    f = _flow_vector(flow, V.shape[0])
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        Vn = V if unit else V / np.linalg.norm(V, axis=0)
-        if nf > 0:  # |f - v (v^H f)| / |f|: accurate for small angles, unlike sqrt(1 - cos^2)
-            fu = f / nf
-            s = np.linalg.norm(fu[:, None] - Vn * (Vn.conj().T @ fu)[None, :], axis=0)
-        else:
-            s = np.full(V.shape[1], np.nan)
-    _set_alignment(info, Vn, s)
+        Vn = V / np.linalg.norm(V, axis=0)
+    _set_alignment(info, Vn, _alignment_sines(Vn, f))
 
 
 def _set_alignment(info: ProductEigen, Vn: np.ndarray, s: np.ndarray) -> None:

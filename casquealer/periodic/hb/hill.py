@@ -129,22 +129,13 @@ def _hill_parts(hs: tuple, N: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(PE, D (x) I) of :func:`hill_matrix` for the basis ``hs`` on N samples of n states:
     PE[(l, l'), k] = P[l, k] E[k, l'] (m^2, N) and the derivative matrix's Kronecker product with
     the identity (cached, read-only)."""
-    E, P = _dft(hs, N)
+    E, _, P = dft_matrices(hs, True, N)
     m = E.shape[1]
     PE = np.ascontiguousarray((P[:, None, :] * E.T[None, :, :]).reshape(m * m, N))
     D = np.kron(derivative_matrix(list(hs), True), np.eye(n))
     for a in (PE, D):
         a.setflags(write=False)
     return PE, D
-
-
-@lru_cache(maxsize=32)
-def _dft(hs: tuple, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """(E, P) of :func:`~casquealer.periodic.hb.equations.dft_matrices` with the constant (cached, read-only)."""
-    E, _, P = dft_matrices(hs, True, N)
-    E.setflags(write=False)
-    P.setflags(write=False)
-    return E, P
 
 
 def _is_copy(a: complex, b: complex, omega: float) -> bool:
